@@ -62,6 +62,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/params", sorted(glob("params/*.yaml"))),
+        ("share/" + PACKAGE + "/params/tasks", sorted(glob("params/tasks/*.yaml"))),
         ("share/" + PACKAGE + "/launch", sorted(glob("launch/*.py"))),
         ("lib/" + PACKAGE, _ament_launchers()),
     ],
