@@ -16,6 +16,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 # Every executable of the project: name -> "module:function". Single source for console scripts and the
 # ament launchers under lib/skill_critic_ros/.
 EXECUTABLES = {
+    "collect_demos": "sim_bridge.demos:main",
+    "pretrain": "skill_critic_ros.pretrain_main:main",
 }
 
 

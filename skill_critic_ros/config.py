@@ -75,18 +75,29 @@ class Param:
 
 
 def params_dir() -> Path:
-    """Directory of the installed parameter files (ament share dir), else the source tree's params/."""
+    """Directory of the parameter files that belong to the code being run.
+
+    In order: ``$SKILL_CRITIC_PARAMS_DIR``; the source tree's ``params/`` when running from a checkout
+    (or an editable install); ``<prefix>/share/skill_critic_ros/params`` of the prefix this package is
+    installed in (pip or colcon: ``<prefix>/lib/pythonX.Y/site-packages/skill_critic_ros``); the ament
+    index; ``sys.prefix``. The code's own prefix comes before the ament index so that another
+    installation on AMENT_PREFIX_PATH cannot hand this code a parameter file of a different version.
+    """
     env = os.environ.get("SKILL_CRITIC_PARAMS_DIR")
     if env:
         return Path(env)
+    here = Path(__file__).resolve().parent  # .../skill_critic_ros
     candidates = []
+    if (here.parent / "package.xml").is_file():  # a source checkout
+        candidates.append(here.parent / "params")
+    if here.parent.name in ("site-packages", "dist-packages") and len(here.parents) > 3:
+        candidates.append(here.parents[3] / "share" / PACKAGE / "params")
     try:
         from ament_index_python.packages import get_package_share_directory
 
         candidates.append(Path(get_package_share_directory(PACKAGE)) / "params")
-    except Exception:  # not on AMENT_PREFIX_PATH: fall through
+    except Exception:  # ament_index_python missing or package not on AMENT_PREFIX_PATH: fall through
         pass
-    candidates.append(Path(__file__).resolve().parent.parent / "params")
     candidates.append(Path(sys.prefix) / "share" / PACKAGE / "params")
     for c in candidates:
         if c.is_dir():
@@ -104,20 +115,23 @@ def _node_keys(node_name: str, namespace: str = "/") -> list[str]:
     ns = namespace.rstrip("/")
     full = f"{ns}/{node_name}"
     # Order matters: later keys override earlier ones (wildcard first, most specific last).
-    return ["/**", node_name, full.lstrip("/"), full]
+    return list(dict.fromkeys(["/**", node_name, full.lstrip("/"), full]))
 
 
-def load_yaml_section(path: str | os.PathLike, node_name: str, namespace: str = "/") -> dict:
-    """Parameters for ``node_name`` from one ROS-format YAML file ({} if the file has no such section)."""
+def _sections(path: str | os.PathLike, node_name: str, namespace: str = "/") -> list[tuple[str, dict]]:
+    """(section key, flattened parameters) of every section of one file that applies to the node, in
+    increasing precedence (``/**`` first, the fully qualified name last)."""
     path = Path(path)
     try:
         with open(path) as f:
             doc = yaml.safe_load(f) or {}
+    except OSError as e:
+        raise ParamError(f"{path}: cannot read parameter file: {e}") from e
     except yaml.YAMLError as e:
         raise ParamError(f"{path}: not valid YAML: {e}") from e
     if not isinstance(doc, dict):
         raise ParamError(f"{path}: top level must be a mapping of node names")
-    out: dict = {}
+    out = []
     for key in _node_keys(node_name, namespace):
         section = doc.get(key)
         if section is None:
@@ -127,7 +141,15 @@ def load_yaml_section(path: str | os.PathLike, node_name: str, namespace: str = 
         params = section["ros__parameters"] or {}
         if not isinstance(params, dict):
             raise ParamError(f"{path}: '{key}.ros__parameters' must be a mapping")
-        out.update(_flatten(params))
+        out.append((key, _flatten(params)))
+    return out
+
+
+def load_yaml_section(path: str | os.PathLike, node_name: str, namespace: str = "/") -> dict:
+    """Parameters for ``node_name`` from one ROS-format YAML file ({} if the file has no such section)."""
+    out: dict = {}
+    for _key, params in _sections(path, node_name, namespace):
+        out.update(params)
     return out
 
 
@@ -156,6 +178,15 @@ def defaults(node_name: str, schema: Sequence[Param]) -> dict:
     return values
 
 
+# Parameters every rclpy node declares itself (rclpy applies them from --params-file / -p): a parameter
+# file or override may set them for any node without being in that node's schema.
+ROS_BUILTIN_PARAMS = ("use_sim_time", "start_type_description_service")
+
+
+def is_ros_builtin(name: str) -> bool:
+    return name in ROS_BUILTIN_PARAMS or name.startswith("qos_overrides.")
+
+
 def resolve(
     node_name: str,
     schema: Sequence[Param],
@@ -163,22 +194,32 @@ def resolve(
     overrides: dict | None = None,
     namespace: str = "/",
     ignore_unknown_in_files: bool = True,
+    section_name: str | None = None,
 ) -> dict:
     """Defaults, then each parameter file (in order), then explicit overrides; validated against schema.
 
     Parameter files may hold parameters of other nodes under ``/**``; those unknown to this node are
-    ignored unless ``ignore_unknown_in_files`` is False. Unknown explicit overrides are always errors.
+    ignored unless ``ignore_unknown_in_files`` is False. An unknown parameter in a section that names
+    this node is always an error (a typo must not be silently ignored), as is an unknown explicit
+    override. rclpy's own parameters (``use_sim_time``, ``qos_overrides.*``) are never errors.
+    ``section_name`` is the node's name in parameter files if it differs from ``node_name`` (a node
+    renamed with ``-r __node:=...``); the defaults always come from ``params/<node_name>.yaml``.
     """
     by_name = {p.name: p for p in schema}
     values = defaults(node_name, schema)
     for f in files:
-        section = load_yaml_section(f, node_name, namespace)
-        for k, v in section.items():
-            if k in by_name:
-                values[k] = v
-            elif not ignore_unknown_in_files:
-                raise ParamError(f"{f}: unknown parameter '{node_name}.{k}'")
+        for key, section in _sections(f, section_name or node_name, namespace):
+            for k, v in section.items():
+                if k in by_name:
+                    values[k] = v
+                elif is_ros_builtin(k):
+                    continue
+                elif key != "/**" or not ignore_unknown_in_files:
+                    raise ParamError(f"{f}: unknown parameter '{node_name}.{k}' in section '{key}' "
+                                     f"(known: {sorted(by_name)})")
     for k, v in (overrides or {}).items():
+        if is_ros_builtin(k):
+            continue
         if k not in by_name:
             raise ParamError(f"unknown parameter '{node_name}.{k}' (known: {sorted(by_name)})")
         values[k] = v

@@ -101,8 +101,6 @@ class FeatureMLP(nn.Module):
         high = torch.as_tensor(np.asarray(obs_high, dtype=np.float32))
         if low.ndim != 1 or low.shape != high.shape:
             raise ValueError(f"obs_low/obs_high must be 1-D of equal length, got {tuple(low.shape)}, {tuple(high.shape)}")
-        if not (torch.isfinite(low).all() and torch.isfinite(high).all()) or (high < low).any():
-            raise ValueError("obs_low/obs_high must be finite with obs_low <= obs_high")
         idx = torch.as_tensor(list(feature_idx), dtype=torch.long)
         if idx.ndim != 1 or (idx.numel() and (idx.min() < 0 or idx.max() >= low.numel())):
             raise ValueError(f"feature_idx {list(feature_idx)} out of range for obs_dim {low.numel()}")
@@ -111,14 +109,33 @@ class FeatureMLP(nn.Module):
         if idx.numel() + int(extra_dim) < 1:
             raise ValueError("FeatureMLP needs at least one input (features or extra inputs)")
         self.register_buffer("feature_idx", idx)
-        self.register_buffer("obs_low", low.clone())
-        self.register_buffer("obs_high", high.clone())
-        half = (high - low) / 2
-        self.register_buffer("_centre", (high + low) / 2)
-        self.register_buffer("_half_range", torch.where(half > 0, half, torch.ones_like(half)))
+        self.register_buffer("obs_low", torch.zeros_like(low))
+        self.register_buffer("obs_high", torch.zeros_like(high))
+        self.register_buffer("_centre", torch.zeros_like(low))
+        self.register_buffer("_half_range", torch.ones_like(low))
+        self.set_obs_bounds(low, high)
         self.extra_dim = int(extra_dim)
         self.out_dim = int(out_dim)
         self.mlp = MLP(idx.numel() + self.extra_dim, out_dim, hidden, activation, leaky_slope)
+
+    @torch.no_grad()
+    def set_obs_bounds(self, obs_low, obs_high) -> None:
+        """Replace the full-observation bounds used for normalisation (e.g. those of another maze).
+
+        Changes the function only through the features this network reads; used to rebase a network on
+        a target environment whose unread features (e.g. position) have other bounds.
+        """
+        low = torch.as_tensor(np.asarray(obs_low, dtype=np.float32)).to(self.obs_low.device)
+        high = torch.as_tensor(np.asarray(obs_high, dtype=np.float32)).to(self.obs_low.device)
+        if low.shape != self.obs_low.shape or high.shape != self.obs_low.shape:
+            raise ValueError(f"obs bounds must have shape {tuple(self.obs_low.shape)}, got {tuple(low.shape)}, {tuple(high.shape)}")
+        if not (torch.isfinite(low).all() and torch.isfinite(high).all()) or (high < low).any():
+            raise ValueError("obs_low/obs_high must be finite with obs_low <= obs_high")
+        half = (high - low) / 2
+        self.obs_low.copy_(low)
+        self.obs_high.copy_(high)
+        self._centre.copy_((high + low) / 2)
+        self._half_range.copy_(torch.where(half > 0, half, torch.ones_like(half)))
 
     @property
     def obs_dim(self) -> int:

@@ -1,0 +1,14 @@
+# Stage 1 evaluation -- defaults of `python -m skill_critic_ros.tools.eval_skills`.
+# Schema with ranges: skill_critic_ros/tools/eval_skills.py.
+eval_skills:
+  ros__parameters:
+    checkpoint: runs/pretrain/skills.pt
+    dataset: ""                # "" = the dataset recorded in the checkpoint
+    episodes: 20               # rollout episodes per policy (one fresh random maze each)
+    episode_steps: 500         # steps per rollout episode
+    seed: 12345                # seeds of layouts, starts and skill sampling
+    out: ""                    # "" = <checkpoint dir>/eval
+    plot_episodes: 3           # mazes drawn as trajectories_<j>.png
+    contact_margin: 0.02       # wall contact: min range < particle radius + margin (m)
+    max_windows: 20000         # held-out windows used for the reconstruction error
+    num_threads: 1

@@ -1,0 +1,1 @@
+"""Command-line tools (evaluation, inspection) built on the ROS-free core."""
