@@ -44,10 +44,13 @@ def check_int(kind: str, label: str, value, low: int = 0) -> int:
     return v
 
 
+MAX_STAMP_S = 2**31 - 1  # builtin_interfaces/Time.sec is an int32 (68 years of simulated time)
+
+
 def stamp_from_ns(stamp_ns: int) -> Time:
-    if stamp_ns < 0:
-        raise ValueError(f"stamp_ns = {stamp_ns}: must be >= 0")
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    if not 0 <= sec <= MAX_STAMP_S:
+        raise ValueError(f"stamp_ns = {stamp_ns}: allowed 0 .. {MAX_STAMP_S} s (builtin_interfaces/Time)")
     return Time(sec=sec, nanosec=nsec)
 
 

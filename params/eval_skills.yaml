@@ -9,6 +9,8 @@ eval_skills:
     seed: 12345                # seeds of layouts, starts and skill sampling
     out: ""                    # "" = <checkpoint dir>/eval
     plot_episodes: 3           # mazes drawn as trajectories_<j>.png
+    maze_min_size: 0           # random maze sides (cells, walls included); 0 = env default (7)
+    maze_max_size: 0           # 0 = env default (12)
     contact_margin: 0.02       # wall contact: min range < particle radius + margin (m)
     max_windows: 20000         # held-out windows used for the reconstruction error
     num_threads: 1

@@ -136,7 +136,8 @@ class DatasetWriter:
             raise ValueError("write_dataset: empty episode")
         if obs.shape != (t, self.obs_dim) or arrays["actions"].shape != (t, self.act_dim):
             raise ValueError(f"write_dataset: episode shapes obs {obs.shape}, actions "
-                             f"{arrays['actions'].shape}; expected ({t}, {self.obs_dim}) and ({t}, {self.act_dim})")
+                             f"{arrays['actions'].shape}; expected ({t}, {self.obs_dim}) and "
+                             f"({t}, {self.act_dim})")
         for name in ("rewards", "terminals", "timeouts"):
             if arrays[name].shape != (t,):
                 raise ValueError(f"write_dataset: episode {name} has shape {arrays[name].shape}, expected ({t},)")
@@ -160,6 +161,9 @@ class DatasetWriter:
         for k, v in attrs.items():
             f.attrs[k] = _encode_attr(k, v)
         f.close()
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(self._tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual mode
         os.replace(self._tmp, self.path)
         return self.path
 
@@ -229,7 +233,8 @@ def load_dataset(path: str | os.PathLike) -> DemoDataset:
                 raise DatasetFormatError(f"{path}: missing dataset '{name}'")
             a = f[name][()]
             if a.dtype != np.dtype(dtype):
-                raise DatasetFormatError(f"{path}: dataset '{name}' has dtype {a.dtype}, expected {np.dtype(dtype)}")
+                raise DatasetFormatError(f"{path}: dataset '{name}' has dtype {a.dtype}, "
+                                         f"expected {np.dtype(dtype)}")
             arrays[name] = a
     _validate(path, arrays, meta)
     return DemoDataset(**arrays, meta=meta)

@@ -115,6 +115,7 @@ def collect(p: dict):
 
 def dataset_meta(p: dict) -> dict:
     from sim_bridge.maze.env import ENV_VERSION, RandomMazeEnv
+    from sim_bridge.maze.layout import GENERATOR_VERSION
 
     maze, tracker = _configs(p)
     spec = RandomMazeEnv(maze=maze).spec
@@ -123,7 +124,9 @@ def dataset_meta(p: dict) -> dict:
         "agent_centric": list(spec.agent_centric), "act_dim": spec.act_dim, "planner": tracker.describe(),
         "seed": p["seed"], "maze": asdict(maze), "end_radius": p["end_radius"], "goal_radius": p["goal_radius"],
         "start_noise": p["start_noise"], "max_steps": p["max_steps"], "drop_failed": p["drop_failed"],
-        "layout_generator": "sim_bridge.maze.layout.random_layout(layout_seed, RandomMazeConfig(**maze))",
+        "layout_generator": f"sim_bridge.maze.layout.random_layout(layout_seed, RandomMazeConfig(**maze)) "
+                            f"v{GENERATOR_VERSION}",
+        "layout_generator_version": GENERATOR_VERSION,
     }
 
 

@@ -36,7 +36,7 @@ from std_msgs.msg import Int64, String, UInt64
 from skill_critic_ros.config import Param, ParamError
 from skill_critic_ros.nodes.common import DropCounter, ParamNode, format_help, log_startup, run_node
 from sim_bridge.env_api import Env
-from sim_bridge.stepping import APPLIED, EpisodeRunner, FreeRun, Lockstep, TickRecord
+from sim_bridge.stepping import APPLIED, DUPLICATE, MISMATCHED, STALE, EpisodeRunner, FreeRun, Lockstep, TickRecord
 
 NODE_NAME = "sim_bridge"
 LOCKSTEP, FREE_RUN = "lockstep", "free_run"
@@ -102,6 +102,7 @@ class SimBridge(ParamNode):
             self.create_subscription(UInt64, topics.STEP_PERMIT, self.drops.guard(
                 self.resolve_topic_name(topics.STEP_PERMIT), permit_msg.decode, self._on_permit),
                 qos.STEP_PERMIT)
+        self.drops.declare(self._action_topic, ("malformed", STALE, MISMATCHED, DUPLICATE))
         # timers (steady clock)
         self._start_timer = self.create_timer(0.02, self._try_start, clock=self._steady)
         if self._lockstep:  # watchdog for the action timeout; resolution action_timeout / 4

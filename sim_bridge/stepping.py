@@ -78,6 +78,8 @@ APPLIED, STALE, MISMATCHED, DUPLICATE = "applied", "stale", "mismatched", "dupli
 class _Schedule:
     """Shared parts of both schedules: the runner, pending reset, clock gate, counters."""
 
+    COUNTERS: tuple[str, ...] = ("episodes", "reset_requests")
+
     def __init__(self, runner: EpisodeRunner, initial_seed: int | None, gate: bool) -> None:
         self.runner = runner
         self.gate = gate
@@ -85,7 +87,7 @@ class _Schedule:
         self._initial_seed = initial_seed
         self._reset_seed: int | None = None
         self._reset_pending = False
-        self.counts: Counter[str] = Counter()
+        self.counts: Counter[str] = Counter({k: 0 for k in self.COUNTERS})  # all reported from the start
 
     def request_reset(self, seed: int | None) -> None:
         """External reset: takes effect at the next tick (the current episode is abandoned)."""
@@ -120,7 +122,10 @@ class Lockstep(_Schedule):
 
     Call :meth:`advance` after every event (action, reset, permit, watchdog timer); it returns the states
     to publish, in order (none, one, or a terminal state plus the next episode's first state, ...).
+    Counters: actions_applied (steps with a received action), action_timeouts (steps with the safe action).
     """
+
+    COUNTERS = _Schedule.COUNTERS + ("actions_applied", "action_timeouts")
 
     def __init__(self, runner: EpisodeRunner, action_timeout: float, initial_seed: int | None = None,
                  gate: bool = False) -> None:
@@ -173,7 +178,13 @@ class Lockstep(_Schedule):
 
 
 class FreeRun(_Schedule):
-    """Free-running: one step per timer tick with the latest action held (zeros until the first one)."""
+    """Free-running: one step per timer tick with the latest action held (zeros until the first one).
+
+    Counters: actions_applied (steps with a received action, held ones included), safe_actions (steps
+    before the first action of an episode), gate_waits (timer periods skipped by the closed gate).
+    """
+
+    COUNTERS = _Schedule.COUNTERS + ("actions_applied", "safe_actions", "gate_waits")
 
     def __init__(self, runner: EpisodeRunner, initial_seed: int | None = None, gate: bool = False) -> None:
         super().__init__(runner, initial_seed, gate)

@@ -99,7 +99,7 @@ def test_random_layout_is_seeded():
     assert a != c
 
 
-@pytest.mark.parametrize("seed", range(60))
+@pytest.mark.parametrize("seed", range(0, 2000, 5))
 def test_random_layouts_are_valid_mazes(seed):
     cfg = RandomMazeConfig()
     lay = random_layout(seed, cfg)
@@ -108,7 +108,7 @@ def test_random_layouts_are_valid_mazes(seed):
     again = parse_layout(lay.to_text())
     assert again == lay
     dist = grid_distances(lay.walls, lay.start)
-    assert dist[lay.goal] >= 1
+    assert dist[lay.goal] >= cfg.min_start_goal_dist
     # every free cell is connected (one component)
     assert np.all(dist[~lay.walls] >= 0)
 

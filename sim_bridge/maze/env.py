@@ -78,13 +78,17 @@ class _MazeSim:
         out[2:4] = self._qvel
         ranges = out[4:]
         ranges[:] = self._ranges
-        ranges[ranges < 0.0] = self.range_max  # MuJoCo reads -1 when a ray hits nothing
+        ranges[ranges < 0.0] = self.range_max  # a ray that hits nothing may read -1
         np.minimum(ranges, self.range_max, out=ranges)
         return out
 
 
 class PointMazeEnv:
-    """D4RL-style point mass in a fixed layout; see the module docstring for obs, reward and step."""
+    """D4RL-style point mass in a fixed layout; see the module docstring for obs, reward and step.
+
+    Besides the Env protocol: ``reset_to(pos, vel)`` starts an episode at an exact state, and
+    ``layout``, ``goal_xy``, ``model``, ``data`` expose the maze to planners, plots and the node.
+    """
 
     def __init__(self, layout: Layout, goal_radius: float = 1.0, max_episode_steps: int = 2000,
                  reward_type: str = "sparse", start_noise: float = 0.1, seed: int | None = None,
@@ -140,16 +144,15 @@ class PointMazeEnv:
             raise ValueError(f"reset_to: pos and vel must be 2 finite numbers each, got {pos!r}, {vel!r}")
         if not self._sim.layout.is_free(self._sim.layout.xy_to_cell(pos)):
             raise ValueError(f"reset_to: position {pos.tolist()} is not in a free cell")
-        self._sim.set_state(pos, vel)
-        self._t = 0
-        self._needs_reset = False
-        obs = self._sim.observe(self._obs).copy()
-        return obs, self._info(obs)
+        return self._start(pos, vel)
 
     def _reset_sim(self) -> tuple[np.ndarray, dict]:
         start_xy = self._sim.layout.cell_to_xy(self._sim.layout.start)
         pos = start_xy + self._rng.uniform(-self.start_noise, self.start_noise, size=2)
         vel = self._rng.standard_normal(2) * self.start_noise
+        return self._start(pos, vel)
+
+    def _start(self, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, dict]:
         self._sim.set_state(pos, vel)
         self._t = 0
         self._needs_reset = False
@@ -159,10 +162,14 @@ class PointMazeEnv:
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         if self._needs_reset:
             raise RuntimeError("step() called before reset() or after the episode ended")
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (2,) or not np.isfinite(a).all():
+        try:
+            if len(action) != 2:
+                raise TypeError
+            ax, ay = float(action[0]), float(action[1])
+        except (TypeError, ValueError):
+            raise ValueError(f"action must be 2 finite numbers, got {action!r}") from None
+        if not (math.isfinite(ax) and math.isfinite(ay)):
             raise ValueError(f"action must be 2 finite numbers, got {action!r}")
-        ax, ay = float(a[0]), float(a[1])
         self._sim.step(-1.0 if ax < -1.0 else 1.0 if ax > 1.0 else ax,
                        -1.0 if ay < -1.0 else 1.0 if ay > 1.0 else ay)
         self._t += 1

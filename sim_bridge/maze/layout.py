@@ -258,6 +258,11 @@ def builtin_layout(name: str) -> Layout:
 # ----------------------------------------------------------------------------------------------------
 # Random mazes for demonstrations
 # ----------------------------------------------------------------------------------------------------
+# Bump when random_layout(seed, cfg) yields different layouts for the same seed and cfg (stored in the
+# dataset metadata, so a dataset's layout seeds can be checked against the code that rebuilds them).
+GENERATOR_VERSION = 2
+
+
 @dataclass(frozen=True)
 class RandomMazeConfig:
     """Parameters of the random maze generator (all sizes include the enclosing walls)."""
@@ -287,9 +292,10 @@ def random_layout(seed: int, cfg: RandomMazeConfig = RandomMazeConfig()) -> Layo
        (row, col) cells; for even sizes the extra last interior row/column is opened next to free cells
        of its neighbour row/column with probability 1/2.
     3. Loops: each wall cell between two free lattice neighbours is opened with ``loop_prob``.
-    4. Open spots: each other interior wall cell is cleared with ``open_prob`` (never disconnects).
-    5. Start and goal: distinct random free cells at least ``min_start_goal_dist`` moves apart (the
-       largest available distance if the maze has no such pair).
+    4. Open spots: each other interior wall cell is cleared with ``open_prob``; cleared cells that do not
+       connect to the corridors are filled again, so all free cells form one component.
+    5. Start and goal: distinct random free cells at least ``min_start_goal_dist`` moves apart (after 20
+       unlucky starts, the goal farthest from the last one).
     """
     rng = np.random.default_rng(seed)
     n_rows = int(rng.integers(cfg.min_size, cfg.max_size + 1))
@@ -333,16 +339,23 @@ def random_layout(seed: int, cfg: RandomMazeConfig = RandomMazeConfig()) -> Layo
         for c in range(1, n_cols - 1):
             if not walls[r, c]:
                 continue
-            between = (not walls[r - 1, c] and not walls[r + 1, c]) or (not walls[r, c - 1] and not walls[r, c + 1])
+            vertical = not walls[r - 1, c] and not walls[r + 1, c]
+            between = vertical or (not walls[r, c - 1] and not walls[r, c + 1])
             if rng.random() < (cfg.loop_prob if between else cfg.open_prob):
                 walls[r, c] = False
 
+    # cleared cells not touching the corridors would form separate pockets: fill them again
+    walls[grid_distances(walls, (lat_r[i0], lat_c[j0])) < 0] = True
+
     # 5. start and goal
     free = [(int(r), int(c)) for r, c in zip(*np.nonzero(~walls))]
-    start = free[int(rng.integers(len(free)))]
-    dist = grid_distances(walls, start)
-    far = [cell for cell in free if dist[cell] >= cfg.min_start_goal_dist]
-    if not far:
+    for _ in range(20):  # a start with a goal far enough away (a few starts in tiny mazes have none)
+        start = free[int(rng.integers(len(free)))]
+        dist = grid_distances(walls, start)
+        far = [cell for cell in free if dist[cell] >= cfg.min_start_goal_dist]
+        if far:
+            break
+    else:
         far = [cell for cell in free if dist[cell] == dist.max()]
     goal = far[int(rng.integers(len(far)))]
     return Layout(name=f"random_{seed}", walls=walls, start=start, goal=goal, source=f"random_layout({seed})")

@@ -91,9 +91,14 @@ def main(argv: list[str] | None = None) -> int:
     layout = None
     if args.dataset:
         from sim_bridge.dataset import load_dataset
-        from sim_bridge.maze.layout import RandomMazeConfig, random_layout
+        from sim_bridge.maze.layout import GENERATOR_VERSION, RandomMazeConfig, random_layout
 
         ds = load_dataset(args.dataset)
+        version = ds.meta.get("layout_generator_version", GENERATOR_VERSION)
+        if version != GENERATOR_VERSION and not args.task:
+            print(f"plot: {args.dataset} was made with layout generator v{version}, this code has "
+                  f"v{GENERATOR_VERSION}: its layout seeds give other layouts; pass the layout", file=sys.stderr)
+            return 2
         seeds = {int(ds.layout_seeds[i]) for i in args.episode}
         if len(seeds) != 1 and not args.task:
             print("plot: the episodes lie in different random layouts; pass one --episode", file=sys.stderr)

@@ -111,5 +111,5 @@ class FlatSAC(SoftActorCritic):
             loss.backward()
             opt.step()
             if progress is not None:
-                progress(i + 1, float(loss))
-        return float(loss)
+                progress(i + 1, float(loss.detach()))
+        return float(loss.detach())

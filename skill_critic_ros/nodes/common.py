@@ -8,7 +8,9 @@
   float parameter), and ``ros2 param get/describe`` show them with their description and range. All
   parameters are read-only: nodes read them once at start-up.
 - :func:`run_node`: the ``main`` of every node: ``--help``, rclpy init, spin, clean exit 0 on SIGINT /
-  SIGTERM, exit 2 with the parameter's name and allowed range on a bad parameter.
+  SIGTERM, exit 2 with the parameter's name and allowed range on a bad parameter. Nodes spin on rclpy's
+  EventsExecutor driven by a spin_once() loop (lockstep ticks/s: benchmarks/lockstep_rate.py; about 1.4x
+  the SingleThreadedExecutor here); ``SKILL_CRITIC_EXECUTOR=single`` switches back.
 - :func:`log_startup`: one line with mode, topics and parameters.
 - :class:`DropCounter`: log (rate-limited), count and drop malformed or stale messages.
 """
@@ -33,7 +35,7 @@ from skill_critic_ros.config import Param, ParamError
 
 INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
 EXIT_OK, EXIT_BAD_PARAM = 0, 2
-DEFAULT_EXECUTOR = "single"
+DEFAULT_EXECUTOR = "events"  # measured faster than "single", see benchmarks/lockstep_rate.py
 
 
 # ----------------------------------------------------------------------------------------- parameters ---
@@ -151,13 +153,20 @@ def make_executor(kind: str | None = None):
 
 
 def spin(executor) -> None:
-    """Spin until the context shuts down. The EventsExecutor is driven by a spin_once() loop (its spin()
-    does not return on shutdown in this rclpy wheel); spin_once blocks until the next event, no polling."""
-    if type(executor).__name__ == "EventsExecutor":
-        while rclpy.ok():
+    """Spin until the context shuts down (SIGINT/SIGTERM). A spin_once() loop for both executors (the
+    EventsExecutor's spin() does not return on shutdown in this rclpy wheel); spin_once blocks until the
+    next event, the 1 s timeout only bounds the time to notice a shutdown. An exception raised by a
+    callback that ran while the context was being shut down (e.g. publishing on a publisher whose context
+    is gone) is part of the shutdown, not an error; any other exception propagates."""
+    while rclpy.ok():
+        try:
             executor.spin_once(timeout_sec=1.0)
-    else:
-        executor.spin()
+        except ExternalShutdownException:
+            return
+        except Exception:
+            if rclpy.ok():
+                raise
+            return
 
 
 def run_node(node_factory: Callable[[list[str]], Node], argv: Sequence[str] | None = None, *,
@@ -168,7 +177,7 @@ def run_node(node_factory: Callable[[list[str]], Node], argv: Sequence[str] | No
     returns 0 without starting ROS. A ``ParamError`` at construction prints the message (it names the
     parameter and its allowed range) and returns 2. SIGINT/SIGTERM (rclpy's handler shuts the context
     down, spin raises ExternalShutdownException) and KeyboardInterrupt end the node cleanly with 0.
-    Uses a SingleThreadedExecutor (MultiThreadedExecutor stalls in this rclpy wheel, rclpy#1452).
+    Executor: :func:`make_executor` (never the MultiThreadedExecutor, which stalls in this wheel, rclpy#1452).
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     prog = prog or (sys.argv[0].rsplit("/", 1)[-1] if sys.argv and sys.argv[0] else "node")
@@ -234,6 +243,11 @@ class DropCounter:
         self._period = log_period_s
         self.counts: Counter[tuple[str, str]] = Counter()
         self._last_log: dict[tuple[str, str], tuple[float, int]] = {}
+
+    def declare(self, topic: str, reasons: Sequence[str]) -> None:
+        """Report these counters from the start (as 0), so monitors see them before the first drop."""
+        for r in reasons:
+            self.counts.setdefault((topic, r), 0)
 
     def drop(self, topic: str, reason: str, detail: str) -> None:
         key = (topic, reason)

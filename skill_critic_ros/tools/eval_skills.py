@@ -47,6 +47,8 @@ SCHEMA: tuple[config.Param, ...] = (
     config.Param("seed", int, "seed of layouts, starts and skill sampling", 0, 2**31 - 1),
     config.Param("out", str, "output directory; '' = <checkpoint dir>/eval"),
     config.Param("plot_episodes", int, "mazes drawn as trajectories_<j>.png (0 = no plot)", 0, 64),
+    config.Param("maze_min_size", int, "smallest random maze side (cells, walls included); 0 = env default", 0, 64),
+    config.Param("maze_max_size", int, "largest random maze side (cells, walls included); 0 = env default", 0, 64),
     config.Param("contact_margin", float, "wall contact when min range < particle radius + margin (m)", 0.0, 1.0),
     config.Param("max_windows", int, "held-out windows for the reconstruction error", 1, 10**9),
     config.Param("num_threads", int, "torch CPU threads", 1, 256),
@@ -94,6 +96,17 @@ class EpisodeStats:
     layout_seed: int = -1
 
 
+def maze_config(min_size: int, max_size: int):
+    """RandomMazeConfig with the given side range (0 keeps the env default of that bound)."""
+    from sim_bridge.maze.layout import RandomMazeConfig
+
+    d = RandomMazeConfig()
+    lo, hi = min_size or d.min_size, max_size or d.max_size
+    if lo > hi:
+        raise config.ParamError(f"parameters '{NODE_NAME}.maze_min_size' = {lo} > '{NODE_NAME}.maze_max_size' = {hi}")
+    return RandomMazeConfig(min_size=lo, max_size=hi)
+
+
 def eval_layout_seeds(n: int, seed: int, exclude: set[int]) -> list[int]:
     """``n`` distinct random-maze layout seeds not in ``exclude`` (the dataset's layouts)."""
     rng = np.random.default_rng(seed)
@@ -107,7 +120,7 @@ def eval_layout_seeds(n: int, seed: int, exclude: set[int]) -> list[int]:
 
 @torch.no_grad()
 def rollouts(policy: str, model: SkillModel, layout_seeds: list[int], episode_steps: int, seed: int,
-             contact_margin: float) -> list[EpisodeStats]:
+             contact_margin: float, maze=None) -> list[EpisodeStats]:
     """Run one episode per layout seed with ``policy`` (see module docstring), all envs in lockstep."""
     from sim_bridge.maze.mjcf import PARTICLE_RADIUS
     from sim_bridge.registry import make_env
@@ -115,7 +128,8 @@ def rollouts(policy: str, model: SkillModel, layout_seeds: list[int], episode_st
     if policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r}; allowed: {POLICIES}")
     n = len(layout_seeds)
-    envs = [make_env("random_maze", max_episode_steps=episode_steps, seed=seed + i) for i in range(n)]
+    kw = {} if maze is None else {"maze": maze}
+    envs = [make_env("random_maze", max_episode_steps=episode_steps, seed=seed + i, **kw) for i in range(n)]
     obs = np.stack([env.reset_to_layout(s)[0] for env, s in zip(envs, layout_seeds)])
     layouts = [env.layout for env in envs]
     cells = [{layouts[i].xy_to_cell(obs[i, :2])} for i in range(n)]
@@ -208,7 +222,8 @@ def evaluate_checkpoint(params: dict) -> dict:
 
     exclude = {int(s) for s in np.asarray(dataset.layout_seeds).tolist()}
     seeds = eval_layout_seeds(params["episodes"], params["seed"], exclude)
-    results = {p: rollouts(p, model, seeds, params["episode_steps"], params["seed"], params["contact_margin"])
+    maze = maze_config(params["maze_min_size"], params["maze_max_size"])
+    results = {p: rollouts(p, model, seeds, params["episode_steps"], params["seed"], params["contact_margin"], maze)
                for p in POLICIES}
     summary = {p: summarise(s) for p, s in results.items()}
     out_dir = Path(params["out"]) if params["out"] else Path(params["checkpoint"]).resolve().parent / "eval"
@@ -220,6 +235,7 @@ def evaluate_checkpoint(params: dict) -> dict:
         "rollouts": summary,
         "layout_seeds": seeds,
         "episode_steps": params["episode_steps"],
+        "maze_sizes": [maze.min_size, maze.max_size],
         "ratio_prior_to_random_cells": summary["prior"]["cells_mean"] / max(summary["random"]["cells_mean"], 1e-9),
         "ratio_prior_to_unit_cells": summary["prior"]["cells_mean"] / max(summary["unit"]["cells_mean"], 1e-9),
     }
@@ -238,7 +254,8 @@ def format_report(report: dict) -> str:
         f"  posterior sample {rec['rec_sample']:.5f}   posterior mean {rec['rec_mean']:.5f}   "
         f"zero-action baseline {rec['zero_action_rec']:.5f}   KL(q||N(0,I)) {rec['kl_unit']:.3f} nats",
         "",
-        f"rollouts: {len(report['layout_seeds'])} unseen random mazes x {report['episode_steps']} steps",
+        f"rollouts: {len(report['layout_seeds'])} unseen random mazes (sides {report['maze_sizes'][0]}-"
+        f"{report['maze_sizes'][1]} cells) x {report['episode_steps']} steps",
         f"  {'policy':<8} {'cells/episode':>15} {'wall contact':>13} {'mean speed':>11} {'goal reached':>13}",
     ]
     for name, s in report["rollouts"].items():

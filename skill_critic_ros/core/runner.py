@@ -1,0 +1,359 @@
+"""In-process Stage 2 runner: collect, update, evaluate, log, checkpoint, resume (ROS-free).
+
+``run_training(cfg)`` trains any algorithm end to end from a Stage 1 checkpoint in one command (the
+HL warm-up and the joint fine-tuning are one schedule, NOTES defect 5). The environment loop calls
+exactly the functions the ROS nodes call -- ``Agent.select_skill`` / ``Agent.act`` (skill_selector,
+ll_policy), ``TransitionAssembler.add_tick`` + ``Learner.add`` / ``updates_due`` / ``update`` (trainer)
+-- so the in-process and the distributed system learn the same way.
+
+Exact resume: the checkpoint holds the learner (networks, optimisers, temperatures, counters, RNG
+states, replay), the assembler's skill in progress and the episode in progress (its reset seed and the
+actions taken so far). On resume the episode is re-simulated from its seed and actions -- environments
+are deterministic given both -- and the re-simulated observation must equal the saved one bit for bit.
+Training N steps in one go or N/2 + resume + N/2 therefore gives identical parameters
+(tests/test_stage2_runner.py). Evaluation uses its own environment instance and deterministic
+policies, so it consumes no training randomness.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from skill_critic_ros.core.algo import AlgoConfig, Agent, Learner
+from skill_critic_ros.core.io import CheckpointError, CheckpointMismatchError, atomic_torch_save, safe_torch_load
+from skill_critic_ros.core.logger import MetricLogger
+
+CHECKPOINT_NAME = "checkpoint.pt"
+RUN_FORMAT = "skill_critic_ros.stage2_run/1"
+# Parameters a resumed run may change; any other difference to the checkpoint's config is refused.
+RESUMABLE_CHANGES = frozenset({
+    "total_steps", "resume", "eval_interval", "eval_episodes", "checkpoint_interval", "checkpoint_replay",
+    "log_interval", "progress_interval_s", "tensorboard", "num_threads", "run_dir",
+})
+
+
+def train_episode_seed(seed: int, episode: int) -> int:
+    """Reset seed of training episode ``episode`` (so a resumed run meets the same episodes)."""
+    return seed * 1_000_003 + episode
+
+
+def eval_episode_seed(seed: int, episode: int) -> int:
+    """Reset seed of evaluation episode ``episode``: the same episodes at every evaluation."""
+    return 2**40 + seed * 1_000_003 + episode
+
+
+def make_task_env(cfg: AlgoConfig):
+    """The task's environment with the trainer's overrides (sim_bridge.make_env)."""
+    from sim_bridge.registry import make_env
+
+    overrides = {"max_episode_steps": cfg.max_episode_steps} if cfg.max_episode_steps > 0 else {}
+    return make_env(cfg.task, **overrides)
+
+
+# ----------------------------------------------------------------------------------------------------
+# Evaluation
+# ----------------------------------------------------------------------------------------------------
+@dataclass
+class EpisodeStats:
+    ret: float = 0.0
+    length: int = 0
+    success: bool = False
+    time_to_goal: float = math.nan  # first step (1-based) at the goal
+
+    def record(self, reward: float, info: dict) -> None:
+        self.ret += float(reward)
+        self.length += 1
+        at_goal = bool(info.get("success", reward > 0))
+        if at_goal and not self.success:
+            self.success, self.time_to_goal = True, float(self.length)
+
+
+def rollout(agent: Agent, env, seed: int, deterministic: bool = True) -> EpisodeStats:
+    """One full episode with ``agent`` (HL every H steps, LL every step)."""
+    obs, _ = env.reset(seed=seed)
+    stats, k, z = EpisodeStats(), 0, np.zeros(0, np.float32)
+    while True:
+        if agent.hierarchical and k == 0:
+            z = agent.select_skill(obs, deterministic)
+        a = agent.act(obs, z, k, deterministic)
+        obs, r, terminated, truncated, info = env.step(a)
+        stats.record(r, info)
+        k = (k + 1) % agent.H
+        if terminated or truncated:
+            return stats
+
+
+def evaluate(agent: Agent, env, episodes: int, seed: int) -> dict[str, float]:
+    """Deterministic policies on ``episodes`` fixed episodes: mean return, success rate, time to goal."""
+    runs = [rollout(agent, env, eval_episode_seed(seed, i), deterministic=True) for i in range(episodes)]
+    reached = [r.time_to_goal for r in runs if r.success]
+    return {
+        "eval/return": float(np.mean([r.ret for r in runs])),
+        "eval/success": float(np.mean([r.success for r in runs])),
+        "eval/time_to_goal": float(np.mean(reached)) if reached else math.nan,
+        "eval/length": float(np.mean([r.length for r in runs])),
+    }
+
+
+# ----------------------------------------------------------------------------------------------------
+# Collection state (what a checkpoint must hold besides the learner)
+# ----------------------------------------------------------------------------------------------------
+@dataclass
+class Collector:
+    """The episode in progress: current obs, skill, time index and the actions taken so far."""
+
+    episode: int = 0
+    obs: np.ndarray | None = None
+    z: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    k: int = 0
+    actions: list = field(default_factory=list)
+    stats: EpisodeStats = field(default_factory=EpisodeStats)
+
+    def start(self, env, seed: int) -> None:
+        self.obs, _ = env.reset(seed=train_episode_seed(seed, self.episode))
+        self.k, self.actions, self.stats = 0, [], EpisodeStats()
+
+    def state_dict(self) -> dict:
+        s = self.stats
+        return {
+            "episode": self.episode,
+            "obs": torch.from_numpy(self.obs.copy()),
+            "z": torch.from_numpy(self.z.copy()),
+            "k": self.k,
+            "actions": torch.from_numpy(np.asarray(self.actions, np.float32).reshape(len(self.actions), -1)),
+            "stats": [s.ret, s.length, s.success, s.time_to_goal],
+        }
+
+    def restore(self, state: dict, env, seed: int) -> None:
+        """Re-simulate the saved episode from its seed and actions; the obs must match exactly."""
+        self.episode = int(state["episode"])
+        self.start(env, seed)
+        for a in state["actions"].numpy():
+            obs, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                raise CheckpointError("re-simulated episode ended early: the environment is not deterministic")
+            self.obs = obs
+            self.actions.append(a)
+        if not np.array_equal(self.obs, state["obs"].numpy()):
+            raise CheckpointError(
+                "re-simulating the episode in progress gave another observation than the checkpoint's: "
+                "the environment (or its version) differs from the one that was trained"
+            )
+        self.z, self.k = state["z"].numpy().copy(), int(state["k"])
+        ret, length, success, ttg = state["stats"]
+        self.stats = EpisodeStats(float(ret), int(length), bool(success), float(ttg))
+
+
+# ----------------------------------------------------------------------------------------------------
+# Progress reporting
+# ----------------------------------------------------------------------------------------------------
+class Progress:
+    """A periodic one-line report: steps, env steps/s, updates/s, ETA, latest return/eval."""
+
+    def __init__(self, cfg: AlgoConfig, start_step: int, write: Callable[[str], None]) -> None:
+        self.cfg, self.write = cfg, write
+        self.t0 = self.t_last = time.perf_counter()
+        self.start_step = self.step_last = start_step
+        self.updates_last = 0
+        self.last_return = math.nan
+        self.last_eval = math.nan
+
+    def rates(self, step: int, updates: int) -> tuple[float, float]:
+        """(env steps/s, updates/s) since the previous call."""
+        now = time.perf_counter()
+        dt = max(now - self.t_last, 1e-9)
+        rates = ((step - self.step_last) / dt, (updates - self.updates_last) / dt)
+        self.t_last, self.step_last, self.updates_last = now, step, updates
+        return rates
+
+    def maybe_report(self, step: int, updates: int, force: bool = False) -> None:
+        if self.cfg.progress_interval_s <= 0:
+            return
+        now = time.perf_counter()
+        if not force and now - self.t_last < self.cfg.progress_interval_s:
+            return
+        sps, ups = self.rates(step, updates)
+        done = step - self.start_step
+        avg = done / max(now - self.t0, 1e-9)
+        eta = (self.cfg.total_steps - step) / avg if avg > 0 else math.inf
+        self.write(
+            f"[{self.cfg.algo} {self.cfg.task}] step {step}/{self.cfg.total_steps} "
+            f"({100.0 * step / self.cfg.total_steps:.1f}%) | {sps:.0f} env steps/s | {ups:.1f} updates/s | "
+            f"ETA {_fmt_time(eta)} | last return {self.last_return:.1f} | eval success {self.last_eval:.2f}"
+        )
+
+
+def _fmt_time(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "?"
+    m, s = divmod(int(seconds), 60)
+    h, m = divmod(m, 60)
+    return f"{h}h{m:02d}m{s:02d}s" if h else f"{m}m{s:02d}s"
+
+
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+# ----------------------------------------------------------------------------------------------------
+# The runner
+# ----------------------------------------------------------------------------------------------------
+def load_inputs(cfg: AlgoConfig, spec):
+    """(skill_model, demos) that ``cfg.algo`` needs, loaded from the configured paths."""
+    skill_model = demos = None
+    if cfg.hierarchical:
+        from skill_critic_ros.core.skills import load_skill_checkpoint
+
+        skill_model, _ = load_skill_checkpoint(cfg.path("skill_checkpoint"), spec)
+    if cfg.algo == "bc_sac":
+        from sim_bridge.dataset import load_dataset
+
+        demos = load_dataset(cfg.path("dataset"))
+    return skill_model, demos
+
+
+def check_resumable(saved: dict, cfg: AlgoConfig) -> None:
+    """Refuse to resume a checkpoint whose algorithmic configuration differs from ``cfg``."""
+    now = cfg.to_dict()
+    diff = {k: (saved.get(k), now[k]) for k in now if k not in RESUMABLE_CHANGES and saved.get(k) != now[k]}
+    if diff:
+        text = ", ".join(f"{k}: checkpoint {a!r} vs now {b!r}" for k, (a, b) in sorted(diff.items()))
+        raise CheckpointMismatchError(f"cannot resume with a different configuration ({text})")
+
+
+def run_training(
+    cfg: AlgoConfig,
+    env=None,
+    eval_env=None,
+    skill_model=None,
+    demos=None,
+    write: Callable[[str], None] = _stderr,
+) -> dict[str, Any]:
+    """Train ``cfg.algo`` for ``cfg.total_steps`` env steps (continuing a checkpoint if ``cfg.resume``).
+
+    ``env`` / ``eval_env`` default to the task's environment (two instances); ``skill_model`` and
+    ``demos`` default to those at ``cfg.skill_checkpoint`` / ``cfg.dataset``. Writes
+    ``<run_dir>/metrics.csv`` (+ TensorBoard) and ``<run_dir>/checkpoint.pt``; returns a summary dict.
+    """
+    torch.set_num_threads(cfg.num_threads)
+    env = env if env is not None else make_task_env(cfg)
+    eval_env = eval_env if eval_env is not None else make_task_env(cfg)
+    spec = env.spec
+    if skill_model is None and demos is None:
+        skill_model, demos = load_inputs(cfg, spec)
+    run_dir = Path(cfg.path("run_dir"))
+    ckpt_path = run_dir / CHECKPOINT_NAME
+
+    learner = Learner(cfg, spec, skill_model)
+    agent = learner.agent
+    assembler = learner.make_assembler(strict=True)
+    collector = Collector()
+    env_steps = 0
+    resumed = False
+    if cfg.resume and ckpt_path.is_file():
+        state = safe_torch_load(ckpt_path)
+        if state.get("format") != RUN_FORMAT:
+            raise CheckpointError(f"{ckpt_path}: not a Stage 2 run checkpoint")
+        check_resumable(state["config"], cfg)
+        learner.load_state_dict(state["learner"])
+        assembler.load_state_dict(state["assembler"])
+        collector.restore(state["collector"], env, cfg.seed)
+        env_steps = int(state["env_steps"])
+        resumed = True
+    else:
+        collector.start(env, cfg.seed)
+
+    logger = MetricLogger(run_dir, tensorboard=cfg.tensorboard)
+    if resumed:
+        logger.truncate_after(env_steps)
+    write(
+        f"[{cfg.algo} {cfg.task}] {'resuming at step ' + str(env_steps) if resumed else 'starting'}; "
+        f"run dir {run_dir}; total {cfg.total_steps} env steps"
+    )
+    if not learner.bc_done:
+        write(f"[{cfg.algo}] behaviour cloning for {cfg.bc_steps} steps")
+        logger.log(env_steps, learner.pretrain(demos))
+
+    progress = Progress(cfg, env_steps, write)
+    rates_clock = Progress(cfg, env_steps, write)  # separate counters for logged rates
+
+    def total_updates() -> int:
+        return sum(p.updates for p in (learner.hl, learner.ll) if p is not None)
+
+    def save_checkpoint() -> None:
+        atomic_torch_save(
+            {
+                "format": RUN_FORMAT,
+                "config": cfg.to_dict(),
+                "env_steps": env_steps,
+                "learner": learner.state_dict(include_replay=cfg.checkpoint_replay),
+                "assembler": assembler.state_dict(),
+                "collector": collector.state_dict(),
+            },
+            ckpt_path,
+        )
+
+    def run_eval() -> dict[str, float]:
+        if cfg.eval_episodes == 0:
+            return {}
+        metrics = evaluate(agent, eval_env, cfg.eval_episodes, cfg.seed)
+        progress.last_eval = metrics["eval/success"]
+        logger.log(env_steps, metrics)
+        return metrics
+
+    last_metrics: dict[str, float] = {}
+    last_eval: dict[str, float] = {}
+    t_start = time.perf_counter()
+    while env_steps < cfg.total_steps:
+        c = collector
+        if agent.hierarchical and c.k == 0:
+            c.z = agent.select_skill(c.obs)
+        a = agent.act(c.obs, c.z, c.k)
+        next_obs, r, terminated, truncated, info = env.step(a)
+        c.actions.append(a)
+        c.stats.record(r, info)
+        learner.add(assembler.add_tick(c.obs, c.z, c.k, a, r, next_obs, terminated, truncated))
+        env_steps += 1
+        c.k = (c.k + 1) % agent.H
+
+        n_hl, n_ll = learner.updates_due(env_steps)
+        if n_hl or n_ll:
+            last_metrics = learner.update(n_hl, n_ll)
+
+        if terminated or truncated:
+            s = c.stats
+            logger.log(env_steps, {"episode/return": s.ret, "episode/length": s.length,
+                                   "episode/success": float(s.success), "episode/time_to_goal": s.time_to_goal})
+            progress.last_return = s.ret
+            c.episode += 1
+            c.start(env, cfg.seed)
+        else:
+            c.obs = next_obs
+
+        if env_steps % cfg.log_interval == 0:
+            sps, ups = rates_clock.rates(env_steps, total_updates())
+            logger.log(env_steps, {**last_metrics, "rate/env_steps_per_s": sps, "rate/updates_per_s": ups,
+                                   "schedule/warmup": float(learner.in_warmup(env_steps))})
+        if cfg.eval_interval and env_steps % cfg.eval_interval == 0:
+            last_eval = run_eval()
+        if cfg.checkpoint_interval and env_steps % cfg.checkpoint_interval == 0:
+            save_checkpoint()
+        progress.maybe_report(env_steps, total_updates())
+
+    if not (cfg.eval_interval and env_steps % cfg.eval_interval == 0):
+        last_eval = run_eval()  # always finish with an evaluation of the final policies
+    save_checkpoint()
+    progress.maybe_report(env_steps, total_updates(), force=True)
+    logger.close()
+    elapsed = time.perf_counter() - t_start
+    write(f"[{cfg.algo} {cfg.task}] done: {env_steps} env steps, {total_updates()} updates, {elapsed:.1f} s; "
+          f"checkpoint {ckpt_path}")
+    return {"env_steps": env_steps, "updates": total_updates(), "seconds": elapsed, "run_dir": str(run_dir),
+            "checkpoint": str(ckpt_path), **last_eval, "learner": learner}

@@ -1,0 +1,60 @@
+"""Plain CLI of the in-process Stage 2 runner (no ROS needed).
+
+    python -m skill_critic_ros.train_main --params-file params/tasks/diagonal_maze.yaml \
+        --set algo=spirl --set total_steps=50000
+
+Parameters: params/trainer.yaml (defaults), then each ``--params-file`` (ROS format; sections
+``trainer`` and ``/**``), then ``--set name=value`` (or ``--ros-args -p name:=value``). Schema,
+descriptions and ranges: ``skill_critic_ros.core.algo.TRAINER_SCHEMA`` (``--help`` lists them).
+"""
+from __future__ import annotations
+
+import sys
+
+from skill_critic_ros.config import ParamError, parse_ros_args
+
+
+def _usage() -> str:
+    from skill_critic_ros.core.algo import TRAINER_SCHEMA
+
+    lines = [__doc__.strip(), "", "Parameters:"]
+    for p in TRAINER_SCHEMA:
+        lines.append(f"  {p.name:<26} {p.description} ({p.allowed()})")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    try:
+        files, overrides, rest = parse_ros_args(argv)
+    except ParamError as e:
+        print(f"train_main: {e}", file=sys.stderr)
+        return 2
+    if "-h" in rest or "--help" in rest:
+        print(_usage())
+        return 0
+    if rest:
+        print(f"train_main: unexpected arguments {rest} (use --params-file F and --set name=value)", file=sys.stderr)
+        return 2
+    from skill_critic_ros.core.algo import AlgoConfig
+    from skill_critic_ros.core.runner import run_training
+
+    try:
+        cfg = AlgoConfig.resolve(files, overrides)
+    except (ParamError, ValueError, FileNotFoundError) as e:
+        print(f"train_main: {e}", file=sys.stderr)
+        return 2
+    try:
+        summary = run_training(cfg)
+    except KeyboardInterrupt:
+        print("train_main: interrupted (the last periodic checkpoint can be resumed with --set resume=true)",
+              file=sys.stderr)
+        return 130
+    keys = ("env_steps", "updates", "seconds", "eval/return", "eval/success", "eval/time_to_goal")
+    print(" ".join(f"{k}={summary[k]:.4g}" if isinstance(summary.get(k), float) else f"{k}={summary.get(k)}"
+                   for k in keys if k in summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,99 @@
+"""sim_bridge.stepping (ROS-free): the lockstep and free-running protocols on a deterministic toy env."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim_bridge.stepping import APPLIED, DUPLICATE, MISMATCHED, STALE, EpisodeRunner, FreeRun, Lockstep
+from toy_env import LineEnv
+
+A = np.array([0.5], np.float32)
+
+
+def lockstep(max_steps=5, timeout=1.0, seed=3, gate=False):
+    return Lockstep(EpisodeRunner(LineEnv(max_episode_steps=max_steps)), timeout, seed, gate)
+
+
+def test_lockstep_waits_for_start_then_for_each_action():
+    ls = lockstep()
+    assert ls.advance(0.0, may_start=False) == []
+    (s0,) = ls.advance(0.0)
+    assert (s0.tick, s0.episode, s0.step, s0.seed, s0.obs[0]) == (0, 0, 0, 3, 3.0)  # x0 = seed % 7
+    assert ls.advance(0.5) == []  # no action yet, timeout not reached
+    assert ls.offer_action(0, 0, A) == APPLIED
+    (s1,) = ls.advance(0.6)
+    assert (s1.tick, s1.step, s1.obs[0], s1.reward) == (1, 1, 3.5, 3.5)
+    assert ls.counts["actions_applied"] == 1 and ls.counts["action_timeouts"] == 0
+
+
+def test_lockstep_classifies_wrong_actions():
+    ls = lockstep()
+    assert ls.offer_action(0, 0, A) == MISMATCHED  # nothing published yet
+    ls.advance(0.0)
+    assert ls.offer_action(1, 0, A) == MISMATCHED  # a tick that does not exist yet
+    assert ls.offer_action(0, 1, A) == MISMATCHED  # an episode that does not exist yet
+    assert ls.offer_action(0, 0, A) == APPLIED
+    assert ls.offer_action(0, 0, A) == DUPLICATE
+    ls.advance(0.0)
+    assert ls.offer_action(0, 0, A) == STALE  # answers a state that is already past
+    assert ls.runner.current.tick == 1
+
+
+def test_lockstep_timeout_applies_safe_action():
+    ls = lockstep(timeout=0.2)
+    ls.advance(10.0)
+    assert ls.timed_out(10.25) and not ls.timed_out(10.1)
+    (s1,) = ls.advance(10.25)
+    assert s1.tick == 1 and s1.obs[0] == 3.0 and s1.obs[1] == 0.0  # zeros applied
+    assert ls.counts["action_timeouts"] == 1
+    assert ls.offer_action(0, 0, A) == STALE  # the late action is dropped
+
+
+def test_lockstep_truncation_then_immediate_reset_with_consecutive_ticks():
+    ls = lockstep(max_steps=3, seed=None)
+    records = ls.advance(0.0)
+    while len(records) < 10:
+        cur = ls.runner.current
+        assert ls.offer_action(cur.tick, cur.episode, A) == APPLIED
+        records += ls.advance(0.0)
+    ticks = [r.tick for r in records]
+    assert ticks == list(range(len(records)))  # no gaps, no duplicates
+    assert [(r.episode, r.step, r.truncated) for r in records[:5]] == [
+        (0, 0, False), (0, 1, False), (0, 2, False), (0, 3, True), (1, 0, False)]
+    assert records[4].obs[0] == 0.0  # unseeded reset of the toy env starts at 0
+
+
+def test_lockstep_external_reset_and_gate():
+    ls = lockstep(gate=True)
+    assert ls.advance(0.0) == []  # gate closed: not even tick 0
+    ls.grant(1)
+    (s0,) = ls.advance(0.0)
+    ls.offer_action(0, 0, A)
+    (s1,) = ls.advance(0.0)
+    ls.offer_action(1, 0, A)
+    assert ls.advance(5.0) == []  # tick 2 not permitted; no timeout counted while gated
+    ls.request_reset(12)
+    ls.grant(2)
+    (s2,) = ls.advance(5.0)
+    assert (s2.tick, s2.episode, s2.step, s2.seed, s2.obs[0]) == (2, 1, 0, 12, 5.0)  # 12 % 7
+    assert ls.offer_action(1, 0, A) == STALE  # the pending action of the abandoned episode is gone
+    ls.grant(1)  # permits are a high-water mark: a lower one changes nothing
+    assert ls.permit == 2 and ls.counts["action_timeouts"] == 0
+
+
+def test_free_run_holds_latest_action():
+    fr = FreeRun(EpisodeRunner(LineEnv(max_episode_steps=100)), initial_seed=0)
+    (s0,) = fr.tick()
+    (s1,) = fr.tick()
+    assert s1.obs[0] == 0.0 and fr.counts["safe_actions"] == 1  # zeros until an action arrives
+    assert fr.offer_action(1, 0, A) == APPLIED
+    assert fr.offer_action(0, 0, np.array([-1.0], np.float32)) == STALE  # older than the held one
+    assert fr.offer_action(5, 0, A) == MISMATCHED
+    xs = [fr.tick()[0].obs[0] for _ in range(3)]
+    assert xs == [0.5, 1.0, 1.5] and fr.counts["actions_applied"] == 3
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0])
+def test_lockstep_rejects_non_positive_timeout(bad):
+    with pytest.raises(ValueError):
+        lockstep(timeout=bad)
