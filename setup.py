@@ -18,6 +18,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 EXECUTABLES = {
     "collect_demos": "sim_bridge.demos:main",
     "pretrain": "skill_critic_ros.pretrain_main:main",
+    "sim_bridge": "sim_bridge.node:main",
 }
 
 

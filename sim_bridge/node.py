@@ -121,7 +121,8 @@ class SimBridge(ParamNode):
         try:
             env = factory(p["task"], **overrides)
         except (KeyError, FileNotFoundError, TypeError, ValueError) as e:
-            raise ParamError(f"parameter '{NODE_NAME}.task' = {p['task']!r}: {e}") from e
+            reason = e.args[0] if isinstance(e, KeyError) and e.args else e  # KeyError's str() adds quotes
+            raise ParamError(f"parameter '{NODE_NAME}.task' = {p['task']!r}: {reason}") from e
         env_dt = getattr(env, "dt", None)
         if env_dt is not None and abs(float(env_dt) - p["dt"]) > 1e-9 * max(1.0, p["dt"]):
             raise ParamError(f"parameter '{NODE_NAME}.dt' = {p['dt']!r}: the env '{env.spec.name}' steps "
@@ -133,8 +134,8 @@ class SimBridge(ParamNode):
         need = self.params["wait_for_subscribers"]
         have = self._state_pub.get_subscription_count()
         if have < need:
-            self._warn_every("start", 5.0, f"waiting for {need} subscriber(s) on '{self._state_pub.topic_name}' "
-                                  f"(have {have})")
+            self._warn_every("start", 30.0, f"waiting for {need} subscriber(s) on '{self._state_pub.topic_name}' "
+                                   f"(have {have})", info=True)
             return
         self._started = True
         self.destroy_timer(self._start_timer)
@@ -204,12 +205,12 @@ class SimBridge(ParamNode):
     def _publish_metrics(self) -> None:
         self._metrics_pub.publish(metrics_msg.encode(self.counters(), time.time_ns()))
 
-    def _warn_every(self, key: str, period: float, text: str) -> None:
+    def _warn_every(self, key: str, period: float, text: str, info: bool = False) -> None:
         """Log ``text`` at most once per ``period`` seconds per ``key`` (no log floods from timers)."""
         now = time.monotonic()
         if now - self._last_warn.get(key, -period) >= period:
             self._last_warn[key] = now
-            self.get_logger().warning(text)
+            (self.get_logger().info if info else self.get_logger().warning)(text)
 
     def destroy_node(self) -> None:
         summary = "shutting down: " + ", ".join(f"{k}={v:g}" for k, v in self.counters().items())

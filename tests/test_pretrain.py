@@ -103,3 +103,35 @@ def test_help_lists_every_parameter(capsys):
     out = capsys.readouterr().out
     for p in SCHEMA:
         assert p.name in out
+
+
+def test_eval_skills_command(tmp_path, capsys):
+    """Reconstruction + prior/unit/random rollouts in unseen mazes + PNG, on a tiny checkpoint."""
+    import json
+
+    from skill_critic_ros.tools.eval_skills import main as eval_main
+
+    data = _maze_dataset(tmp_path / "demos.h5")
+    assert main(["--set", f"dataset={data}", "--set", f"output_dir={tmp_path / 'run'}", "--set", "epochs=1",
+                 "--set", "steps_per_epoch=3", "--set", "batch_size=16", "--set", "progress=false"]) == 0
+    capsys.readouterr()
+    rc = eval_main(["--checkpoint", str(tmp_path / "run" / "skills.pt"), "--episodes", "2", "--episode-steps", "30",
+                    "--out", str(tmp_path / "eval"), "--set", "plot_episodes=1"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    for word in ("prior", "unit", "random", "cells/episode", "wall contact", "posterior mean"):
+        assert word in out
+    report = json.load(open(tmp_path / "eval" / "eval.json"))
+    assert set(report["rollouts"]) == {"prior", "unit", "random"}
+    for s in report["rollouts"].values():
+        assert len(s["cells_per_episode"]) == 2 and all(c >= 1 for c in s["cells_per_episode"])
+        assert 0.0 <= s["contact_fraction"] <= 1.0
+    # evaluation mazes are not the dataset's
+    from sim_bridge.dataset import load_dataset
+
+    assert not set(report["layout_seeds"]) & set(load_dataset(data).layout_seeds.tolist())
+    assert report["reconstruction"]["episodes"].startswith("validation episodes")
+    assert (tmp_path / "eval" / "trajectories_0.png").stat().st_size > 1000
+    # a missing checkpoint is a clear error, not a traceback
+    assert eval_main(["--checkpoint", str(tmp_path / "nope.pt")]) == 2
+    assert "checkpoint not found" in capsys.readouterr().err

@@ -12,7 +12,6 @@ count produce bit-identical losses.
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path

@@ -127,7 +127,8 @@ class Collector:
             "obs": torch.from_numpy(self.obs.copy()),
             "z": torch.from_numpy(self.z.copy()),
             "k": self.k,
-            "actions": torch.from_numpy(np.asarray(self.actions, np.float32).reshape(len(self.actions), -1)),
+            "actions": torch.from_numpy(np.stack(self.actions).astype(np.float32) if self.actions
+                                        else np.zeros((0, 0), np.float32)),
             "stats": [s.ret, s.length, s.success, s.time_to_goal],
         }
 
@@ -325,7 +326,7 @@ def run_training(
 
         n_hl, n_ll = learner.updates_due(env_steps)
         if n_hl or n_ll:
-            last_metrics = learner.update(n_hl, n_ll)
+            last_metrics.update(learner.update(n_hl, n_ll))  # keep the latest HL and LL values
 
         if terminated or truncated:
             s = c.stats

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -132,6 +131,7 @@ def rollouts(policy: str, model: SkillModel, layout_seeds: list[int], episode_st
     envs = [make_env("random_maze", max_episode_steps=episode_steps, seed=seed + i, **kw) for i in range(n)]
     obs = np.stack([env.reset_to_layout(s)[0] for env, s in zip(envs, layout_seeds)])
     layouts = [env.layout for env in envs]
+    ranges = np.array([i for i, lab in enumerate(envs[0].spec.obs_labels) if lab.startswith("range_")])
     cells = [{layouts[i].xy_to_cell(obs[i, :2])} for i in range(n)]
     paths = [[obs[i, :2].copy()] for i in range(n)]
     contacts = np.zeros(n)
@@ -159,7 +159,7 @@ def rollouts(policy: str, model: SkillModel, layout_seeds: list[int], episode_st
             obs[i] = o_i
             cells[i].add(info["cell"])
             paths[i].append(o_i[:2].copy())
-            contacts[i] += float(o_i[4:].min() < threshold)
+            contacts[i] += float(o_i[ranges].min() < threshold)
             speed[i] += float(np.hypot(o_i[2], o_i[3]))
             reached[i] |= bool(info["success"])
     for env in envs:

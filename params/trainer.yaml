@@ -1,0 +1,64 @@
+# Stage 2 (hierarchical fine-tuning and the baselines) -- defaults of the trainer node and of
+# `python -m skill_critic_ros.train_main`. Schema with descriptions and ranges:
+# skill_critic_ros/core/algo.py (TRAINER_SCHEMA); `python -m skill_critic_ros.train_main --help`.
+#
+# Scale. The paper trains for millions of env steps (1M of them HL warm-up on the mazes). Here one SAC
+# gradient step (256x256 critics, batch 256) costs ~7-10 ms of one CPU core and the whole demo pipeline
+# gets ~10 minutes, so the schedule keeps the paper's STRUCTURE (warm-up, then joint training; the
+# reference's ~1 HL and ~1 LL gradient step per H env steps) and shrinks its LENGTH: with 0.1 LL and
+# 0.1 HL updates per env step, collection + updates run at ~400 env steps/s, i.e. ~100k env steps
+# (50 maze episodes) in 4-5 minutes. The task overlays (params/tasks/*.yaml) set the lengths per task.
+trainer:
+  ros__parameters:
+    task: diagonal_maze
+    algo: skill_critic                # skill_critic | spirl | reskill | sac | bc_sac
+    seed: 0
+    skill_checkpoint: runs/pretrain/skills.pt   # written by pretrain (one prior for every maze task)
+    dataset: data/demos.h5            # bc_sac only: the Stage 1 demonstrations
+    max_episode_steps: 0              # 0 = the task's own limit (2000 for the mazes, as in the paper)
+
+    # --- schedule (Alg. 1) ----------------------------------------------------------------------
+    total_steps: 100000
+    hl_warmup_steps: 30000            # paper: 1M on the mazes; LL frozen at the decoder mean until then
+    learning_starts: 5000             # 2.5 maze episodes of random skills before the first update
+    hl_updates_per_skill: 1.0         # reference: one HL step per skill (H env steps)
+    ll_updates_per_step: 0.1          # reference: one LL step per H env steps
+    batch_size_hl: 256
+    batch_size_ll: 256
+    replay_size_hl: 100000            # paper/reference sizes
+    replay_size_ll: 500000
+
+    # --- optimisation (reference values) --------------------------------------------------------
+    lr_actor: 0.0003
+    lr_critic: 0.0003
+    lr_alpha: 0.0003
+    gamma: 0.99                       # per env step (low-MDP)
+    gamma_z: 0.99                     # per skill (high-MDP), Table I
+    tau: 0.005
+    critic_hidden: [256, 256]
+    actor_hidden: [256, 256]          # flat SAC actor, ReSkill residual
+
+    # --- regularisation and ablations -----------------------------------------------------------
+    alpha_z_init: 1.0
+    alpha_a_init: 1.0
+    delta_z: 1.0                      # reference maze value
+    delta_a: 80.0                     # reference maze value (paper ablation: larger -> more reward)
+    log_sigma_a: -3.0                 # paper ablation: -3 best (-5 over-constrains, -1 forgets skills)
+    qa_target: skill_critic           # independent = eq. Qatau for every step (ablation)
+    ll_prior: action_prior            # uniform = SAC entropy instead of the KL to the action prior
+    arrival_regulariser: hl           # eq. Qat as printed (alpha_z KL_z); ll = reference code (alpha_a KL_a)
+    target_entropy_per_dim: -1.0      # SAC's -|A| (sac, bc_sac, reskill residual, ll_prior=uniform)
+    reskill_residual_weight: 0.2
+    bc_steps: 5000                    # bc_sac: behaviour cloning before SAC (~15 s here)
+
+    # --- evaluation, logging, checkpoints -------------------------------------------------------
+    run_dir: runs/{task}/{algo}_s{seed}
+    resume: false
+    eval_interval: 20000              # deterministic policies on a separate env instance
+    eval_episodes: 2                  # 2 x 2000 steps ~ 2 s per evaluation
+    checkpoint_interval: 20000
+    checkpoint_replay: true           # needed for an exact resume (~25 MB per 100k steps)
+    log_interval: 1000
+    progress_interval_s: 10.0
+    tensorboard: true
+    num_threads: 1                    # one core for the learner (the machine has 2; env and nodes use the other)

@@ -1,0 +1,118 @@
+"""In-process runner: end-to-end training, logging, checkpoints and exact resume; the train_main CLI."""
+import csv
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from skill_critic_ros.core.io import CheckpointError, CheckpointMismatchError, safe_torch_load
+from skill_critic_ros.core.runner import run_training
+from skill_critic_ros.core.skills import save_skill_checkpoint
+from stage2_helpers import ToyPointEnv, tiny_cfg, tiny_skill_model
+
+H = 4
+
+
+def _assert_same(a, b, path="state"):
+    """Recursive bitwise equality of two (nested) state dicts."""
+    if isinstance(a, torch.Tensor):
+        assert isinstance(b, torch.Tensor) and a.dtype == b.dtype and torch.equal(a, b), path
+    elif isinstance(a, dict):
+        assert a.keys() == b.keys(), (path, sorted(set(a) ^ set(b)))
+        for k in a:
+            _assert_same(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            _assert_same(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) and np.isnan(a):
+        assert np.isnan(b), path
+    else:
+        assert a == b, (path, a, b)
+
+
+def _run(cfg, sm, quiet=True):
+    return run_training(cfg, env=ToyPointEnv(30), eval_env=ToyPointEnv(30), skill_model=sm,
+                        write=(lambda s: None) if quiet else print)
+
+
+@pytest.mark.parametrize("algo", ["skill_critic", "reskill", "sac"])
+def test_resume_is_exact(tmp_path, algo):
+    """Train N steps in one go vs N/2 + resume + N/2 (mid-episode, mid-skill): identical state."""
+    sm = tiny_skill_model(ToyPointEnv().spec, H=H) if algo != "sac" else None
+    common = dict(hl_warmup_steps=40, learning_starts=8, eval_interval=50, log_interval=10)
+    full = _run(tiny_cfg(algo, total_steps=110, run_dir=str(tmp_path / "full"), **common), sm)
+    _run(tiny_cfg(algo, total_steps=55, run_dir=str(tmp_path / "split"), **common), sm)  # 55 % 30, 55 % 4 != 0
+    split = _run(tiny_cfg(algo, total_steps=110, run_dir=str(tmp_path / "split"), resume=True, **common), sm)
+    assert full["env_steps"] == split["env_steps"] == 110 and full["updates"] == split["updates"] > 0
+    sa, sb = full["learner"].state_dict(), split["learner"].state_dict()
+    assert sa.pop("config")["run_dir"] != sb.pop("config")["run_dir"]  # only paths and 'resume' differ
+    _assert_same(sa, sb)
+    a = safe_torch_load(tmp_path / "full" / "checkpoint.pt")
+    b = safe_torch_load(tmp_path / "split" / "checkpoint.pt")
+    for s in (a, b):
+        del s["learner"]["config"]
+    _assert_same({k: a[k] for k in ("learner", "assembler", "collector")},
+                 {k: b[k] for k in ("learner", "assembler", "collector")})
+
+
+def test_training_writes_metrics_and_a_checkpoint(tmp_path):
+    sm = tiny_skill_model(ToyPointEnv().spec, H=H)
+    cfg = tiny_cfg("skill_critic", total_steps=120, hl_warmup_steps=40, eval_interval=60, log_interval=20,
+                   checkpoint_interval=60, run_dir=str(tmp_path / "run"))
+    lines = []
+    summary = run_training(cfg, env=ToyPointEnv(30), eval_env=ToyPointEnv(30), skill_model=sm, write=lines.append)
+    assert {"eval/return", "eval/success", "eval/time_to_goal"} <= set(summary)
+    with open(tmp_path / "run" / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    cols = set(rows[0])
+    for name in ("episode/return", "episode/success", "eval/return", "eval/success", "eval/time_to_goal",
+                 "hl/alpha", "ll/alpha", "hl/kl", "ll/kl", "hl/q", "ll/q", "rate/env_steps_per_s",
+                 "rate/updates_per_s"):
+        assert name in cols, name
+    assert [r["step"] for r in rows if r.get("episode/return")] == ["30", "60", "90", "120"]
+    assert sum(1 for r in rows if r.get("eval/return")) == 2  # steps 60 and 120
+    state = safe_torch_load(tmp_path / "run" / "checkpoint.pt")
+    assert state["env_steps"] == 120 and state["learner"]["replay_ll"]["size"] == 120
+    assert any("done" in line for line in lines) and any("starting" in line for line in lines)
+
+
+def test_resume_refuses_another_configuration_or_environment(tmp_path):
+    sm = tiny_skill_model(ToyPointEnv().spec, H=H)
+    base = dict(total_steps=50, run_dir=str(tmp_path / "r"), hl_warmup_steps=20)
+    _run(tiny_cfg("skill_critic", **base), sm)
+    with pytest.raises(CheckpointMismatchError, match="delta_a"):
+        _run(tiny_cfg("skill_critic", **dict(base, total_steps=80, resume=True, delta_a=9.0)), sm)
+
+    class OtherDynamics(ToyPointEnv):
+        def step(self, action):
+            return super().step(np.asarray(action) * 0.5)
+
+    with pytest.raises(CheckpointError, match="re-simulating"):
+        run_training(tiny_cfg("skill_critic", **dict(base, total_steps=80, resume=True)), env=OtherDynamics(30),
+                     eval_env=ToyPointEnv(30), skill_model=sm, write=lambda s: None)
+
+
+def test_train_main_runs_a_maze_task_from_the_yaml(tmp_path, capsys):
+    from sim_bridge.registry import make_env
+    from skill_critic_ros.train_main import main
+
+    spec = make_env("diagonal_maze").spec
+    ckpt = tmp_path / "skills.pt"
+    save_skill_checkpoint(ckpt, tiny_skill_model(spec, H=H), {"env_spec": spec.to_dict()})
+    args = ["--params-file", "params/tasks/diagonal_maze.yaml", "--set", f"skill_checkpoint={ckpt}",
+            "--set", f"run_dir={tmp_path}/{{algo}}", "--set", "total_steps=60", "--set", "max_episode_steps=30",
+            "--set", "hl_warmup_steps=20", "--set", "learning_starts=10", "--set", "batch_size_hl=8",
+            "--set", "batch_size_ll=8", "--set", "critic_hidden=[16, 16]", "--set", "eval_episodes=1",
+            "--set", "tensorboard=false", "--set", "progress_interval_s=0"]
+    assert main(args) == 0
+    assert (tmp_path / "skill_critic" / "checkpoint.pt").is_file()
+    assert "env_steps=60" in capsys.readouterr().out
+    assert main(args + ["--set", "qa_target=bogus"]) == 2
+    assert "trainer.qa_target" in capsys.readouterr().err
+
+
+def test_config_rejects_bad_hidden_sizes():
+    with pytest.raises(ValueError, match="trainer.critic_hidden"):
+        dataclasses.replace(tiny_cfg(), critic_hidden=[0])
