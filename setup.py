@@ -19,6 +19,7 @@ EXECUTABLES = {
     "collect_demos": "sim_bridge.demos:main",
     "pretrain": "skill_critic_ros.pretrain_main:main",
     "sim_bridge": "sim_bridge.node:main",
+    "train": "skill_critic_ros.train_main:main",
 }
 
 

@@ -5,12 +5,12 @@ eval_skills:
     checkpoint: runs/pretrain/skills.pt
     dataset: ""                # "" = the dataset recorded in the checkpoint
     episodes: 20               # rollout episodes per policy (one fresh random maze each)
-    episode_steps: 500         # steps per rollout episode
+    episode_steps: 2000        # steps per rollout episode (the maze tasks' episode length)
     seed: 12345                # seeds of layouts, starts and skill sampling
     out: ""                    # "" = <checkpoint dir>/eval
     plot_episodes: 3           # mazes drawn as trajectories_<j>.png
-    maze_min_size: 0           # random maze sides (cells, walls included); 0 = env default (7)
-    maze_max_size: 0           # 0 = env default (12)
+    maze_min_size: 15          # random maze sides (cells, walls included), about the size of the Stage 2
+    maze_max_size: 21          # mazes (diagonal 20x20, tunnel 18x17); 0 = env default (7 / 12)
     contact_margin: 0.02       # wall contact: min range < particle radius + margin (m)
     max_windows: 20000         # held-out windows used for the reconstruction error
     num_threads: 1

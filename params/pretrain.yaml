@@ -13,7 +13,7 @@ pretrain:
     prior_loss: kl                    # kl: KL(q_detached || p); nll: -log p(u_detached)
     prior_weight: 1.0
     encoder_units: 128                # one LSTM layer
-    encoder_uses_states: false
+    encoder_uses_states: true         # q(u | s_0..H-1, a_0..H-1) as in the paper (SkiLD); false = actions only (SPiRL)
     decoder_layers: 4
     decoder_units: 128
     prior_layers: 6

@@ -131,6 +131,8 @@ class SimBridge(ParamNode):
 
     # ----------------------------------------------------------------------------------- events ---
     def _try_start(self) -> None:
+        if self._started:  # a timer event may already be queued when the timer is destroyed
+            return
         need = self.params["wait_for_subscribers"]
         have = self._state_pub.get_subscription_count()
         if have < need:
@@ -210,7 +212,10 @@ class SimBridge(ParamNode):
         now = time.monotonic()
         if now - self._last_warn.get(key, -period) >= period:
             self._last_warn[key] = now
-            (self.get_logger().info if info else self.get_logger().warning)(text)
+            if info:  # separate call sites: rclpy refuses two severities from one line
+                self.get_logger().info(text)
+            else:
+                self.get_logger().warning(text)
 
     def destroy_node(self) -> None:
         summary = "shutting down: " + ", ".join(f"{k}={v:g}" for k, v in self.counters().items())

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -124,7 +125,7 @@ def _sections(path: str | os.PathLike, node_name: str, namespace: str = "/") -> 
     path = Path(path)
     try:
         with open(path) as f:
-            doc = yaml.safe_load(f) or {}
+            doc = yaml.load(f, Loader=RosYamlLoader) or {}
     except OSError as e:
         raise ParamError(f"{path}: cannot read parameter file: {e}") from e
     except yaml.YAMLError as e:
@@ -230,10 +231,20 @@ def validate(node_name: str, schema: Sequence[Param], values: dict) -> dict:
     return {p.name: p.check(values[p.name], node_name) for p in schema}
 
 
+class RosYamlLoader(yaml.SafeLoader):
+    """SafeLoader that reads numbers the way ROS does: PyYAML follows YAML 1.1, where ``1e-3`` (no dot)
+    is a string; ROS's parameter parser (and YAML 1.2) read it as a float."""
+
+
+RosYamlLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$"), list("-+0123456789."))
+
+
 def parse_value(text: str) -> Any:
-    """Parse a command-line value the way ROS does (YAML scalar rules: 1 -> int, 1.0 -> float, true)."""
+    """Parse a command-line value the way ROS does (YAML scalar rules: 1 -> int, 1.0 and 1e-3 -> float,
+    true -> bool, anything else -> str)."""
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=RosYamlLoader)
     except yaml.YAMLError:
         return text
 

@@ -7,8 +7,11 @@ import signal
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Iterator, Sequence
+
+import rclpy
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -30,6 +33,16 @@ class Child:
         if not self._log.closed:
             self._log.flush()
         return self.log_path.read_text(errors="replace")
+
+    def wait_for_output(self, text: str, timeout: float) -> None:
+        """Wait until ``text`` appears in the child's output (fail if it exits or the deadline passes)."""
+        deadline = time.monotonic() + timeout
+        while text not in self.log:
+            if self.proc.poll() is not None:
+                raise AssertionError(f"child exited with {self.proc.returncode} before printing {text!r}:\n{self.log}")
+            if time.monotonic() > deadline:
+                raise AssertionError(f"child did not print {text!r} within {timeout} s:\n{self.log[-4000:]}")
+            time.sleep(0.02)  # polling a log file; the deadline above bounds the wait
 
     def wait(self, timeout: float) -> int:
         """Wait for the child to exit by itself (raises subprocess.TimeoutExpired after ``timeout`` s)."""
@@ -68,3 +81,17 @@ def spin_until(executor, cond: Callable[[], bool], timeout: float, what: str, ch
         if child is not None and child.proc.poll() is not None:
             raise AssertionError(f"child exited with {child.proc.returncode} while waiting for {what}\n{child.log[-4000:]}")
         executor.spin_once(timeout_sec=0.05)
+
+
+@contextmanager
+def ros_session() -> Iterator[rclpy.Context]:
+    """A fresh rclpy context for one test. Create it once the child nodes it talks to are up (their
+    start-up log line): a new DDS participant announces itself to the running ones at once and is
+    matched in about a second, while a participant that was created before a child was up is often found
+    only at its next periodic announcement (measured: up to ~3.5 s more per test)."""
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)

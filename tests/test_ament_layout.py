@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 
 from msgs_py import qos, topics
 from msgs_py import state as state_msg
-from ros_helpers import ROOT, Child, spin_until
+from ros_helpers import ROOT, Child, ros_session, spin_until
 
 PACKAGE = "skill_critic_ros"
 PY = f"python{sys.version_info.major}.{sys.version_info.minor}"
@@ -135,28 +135,26 @@ def test_installed_code_uses_installed_params(prefixes, installer, tmp_path):
     assert Path(params) == prefix / "share" / PACKAGE / "params"
 
 
-@pytest.fixture(scope="module")
-def ros():
-    rclpy.init()
-    yield
-    rclpy.shutdown()
-
-
 @pytest.mark.parametrize("installer", ["pip", "colcon"])
-def test_installed_sim_bridge_serves_states_and_stops_on_sigint(ros, prefixes, installer, monkeypatch, tmp_path):
+def test_installed_sim_bridge_serves_states_and_stops_on_sigint(prefixes, installer, monkeypatch, tmp_path):
     path = resolve_like_ros2run(prefixes[installer], "sim_bridge", monkeypatch)
     child = Child([str(path), "--ros-args", "-p", "action_timeout:=0.05"], tmp_path / "sim.log",
                   env=child_env(prefixes[installer]), cwd=tmp_path)
-    node = rclpy.create_node(f"layout_probe_{installer}")
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
     ticks: list[int] = []
-    node.create_subscription(JointState, topics.STATE, lambda m: ticks.append(state_msg.decode(m).tick), qos.STATE)
     try:
-        spin_until(ex, lambda: len(ticks) >= 3, 60, "states from the installed sim_bridge", child)
+        child.wait_for_output("up, mode=", 60)
+        with ros_session() as ctx:
+            node = rclpy.create_node(f"layout_probe_{installer}", context=ctx)
+            ex = SingleThreadedExecutor(context=ctx)
+            ex.add_node(node)
+            node.create_subscription(JointState, topics.STATE, lambda m: ticks.append(state_msg.decode(m).tick),
+                                     qos.STATE)
+            try:
+                spin_until(ex, lambda: len(ticks) >= 3, 60, "states from the installed sim_bridge", child)
+            finally:
+                ex.shutdown(timeout_sec=0.0)
+                node.destroy_node()
     finally:
-        ex.shutdown(timeout_sec=0.0)
-        node.destroy_node()
         rc = child.stop()
     assert rc == 0, child.log
     assert ticks[:3] == [0, 1, 2] and "up, mode=lockstep" in child.log

@@ -10,7 +10,7 @@ import torch
 import yaml
 
 from _skill_data import as_dataset, synthetic_episodes, synthetic_spec
-from sim_bridge.dataset import write_dataset
+from sim_bridge.dataset import load_dataset, write_dataset
 from sim_bridge.maze.env import ENV_VERSION, OBS_LABELS
 from sim_bridge.registry import make_env
 from skill_critic_ros import config
@@ -73,7 +73,7 @@ def test_cli_with_params_file_and_set(tmp_path):
     model, meta = load_skill_checkpoint(tmp_path / "out" / "skills.pt", spec=make_env("random_maze").spec)
     assert meta["params"]["epochs"] == 1  # --set wins over the file
     assert meta["params"]["H"] == 5 and meta["params"]["seed"] == 3  # from the file (node and /** sections)
-    assert meta["dataset_fingerprint"] == __import__("sim_bridge.dataset").dataset.load_dataset(data).fingerprint()
+    assert meta["dataset_fingerprint"] == load_dataset(data).fingerprint()
     assert meta["step"] == 4
     # ROS spelling, in-process; the checkpoint also loads for another maze (same observation layout)
     rc = main(["--ros-args", "--params-file", str(pfile), "-p", "epochs:=2", "-p", f"output_dir:={tmp_path / 'ros'}"])
@@ -127,8 +127,6 @@ def test_eval_skills_command(tmp_path, capsys):
         assert len(s["cells_per_episode"]) == 2 and all(c >= 1 for c in s["cells_per_episode"])
         assert 0.0 <= s["contact_fraction"] <= 1.0
     # evaluation mazes are not the dataset's
-    from sim_bridge.dataset import load_dataset
-
     assert not set(report["layout_seeds"]) & set(load_dataset(data).layout_seeds.tolist())
     assert report["reconstruction"]["episodes"].startswith("validation episodes")
     assert (tmp_path / "eval" / "trajectories_0.png").stat().st_size > 1000

@@ -25,7 +25,7 @@ from msgs_py import qos, topics
 from msgs_py import reset as reset_msg
 from msgs_py import state as state_msg
 from msgs_py import step_permit as permit_msg
-from ros_helpers import Child, sim_bridge_cmd, spin_until
+from ros_helpers import Child, ros_session, sim_bridge_cmd, spin_until
 from sim_bridge import make_env
 
 TASK = "diagonal_maze"
@@ -37,19 +37,31 @@ def policy(tick: int) -> np.ndarray:
     return np.array([0.9 * math.sin(0.1 * tick), 0.9 * math.cos(0.07 * tick)], np.float32)
 
 
-@pytest.fixture(scope="module")
-def ros():
-    rclpy.init()
-    yield
-    rclpy.shutdown()
+@pytest.fixture
+def driver():
+    """``driver(name, child)`` waits until the sim_bridge child is up, then makes a Driver in a fresh rclpy
+    context (see ros_helpers.ros_session for why). Everything is closed after the test."""
+    made = []
+
+    def make(name: str, child: Child) -> "Driver":
+        child.wait_for_output("up, mode=", 60)
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx)
+        made.append((Driver(name, ctx), ctx))
+        return made[-1][0]
+
+    yield make
+    for d, ctx in made:
+        d.close()
+        rclpy.try_shutdown(context=ctx)
 
 
 class Driver:
     """Test node: records every state/metrics/clock message; the test decides what to answer."""
 
-    def __init__(self, name: str) -> None:
-        self.node = rclpy.create_node(name)
-        self.ex = SingleThreadedExecutor()
+    def __init__(self, name: str, context: rclpy.Context) -> None:
+        self.node = rclpy.create_node(name, context=context)
+        self.ex = SingleThreadedExecutor(context=context)
         self.ex.add_node(self.node)
         self.states: list[state_msg.State] = []
         self.metrics: list[dict] = []
@@ -88,11 +100,11 @@ class Driver:
         self.node.destroy_node()
 
 
-def test_lockstep_every_tick_accounted_for(ros, tmp_path):
+def test_lockstep_every_tick_accounted_for(driver, tmp_path):
     max_steps, n_ticks, reset_at, bad_at = 40, 260, 150, 100
     child = Child(sim_bridge_cmd(f"task:={TASK}", f"max_episode_steps:={max_steps}", "seed:=5",
                                  "action_timeout:=60.0", "metrics_period:=0.2"), tmp_path / "sim.log")
-    d = Driver("lockstep_driver")
+    d = driver("lockstep_driver", child)
     sent: dict[int, np.ndarray] = {}
 
     def answer(s: state_msg.State) -> None:
@@ -120,7 +132,6 @@ def test_lockstep_every_tick_accounted_for(ros, tmp_path):
         spin_until(d.ex, lambda: d.env_info is not None and d.clock_ns and d.clock_ns[-1] >= n_ticks * DT_NS,
                    30, "env_spec and /clock", child)
     finally:
-        d.close()
         rc = child.stop()
     assert rc == 0, child.log
 
@@ -159,16 +170,15 @@ def test_lockstep_every_tick_accounted_for(ros, tmp_path):
     assert "/sim_bridge up, mode=lockstep" in child.log
 
 
-def test_lockstep_timeout_applies_zeros(ros, tmp_path):
+def test_lockstep_timeout_applies_zeros(driver, tmp_path):
     child = Child(sim_bridge_cmd(f"task:={TASK}", "seed:=1", "action_timeout:=0.02", "metrics_period:=0.1"),
                   tmp_path / "sim.log")
-    d = Driver("timeout_driver")  # never answers
+    d = driver("timeout_driver", child)  # never answers
     try:
         d.connect(child)
         spin_until(d.ex, lambda: len(d.states) >= 6 and d.latest_metric("sim/action_timeouts") >= 5, 60,
                    "ticks advanced by timeouts", child)
     finally:
-        d.close()
         rc = child.stop()
     assert rc == 0
     env = make_env(TASK)
@@ -179,39 +189,34 @@ def test_lockstep_timeout_applies_zeros(ros, tmp_path):
     assert "applied the safe action" in child.log
 
 
-def test_step_gate_holds_the_clock(ros, tmp_path):
+def test_step_gate_holds_the_clock(driver, tmp_path):
     child = Child(sim_bridge_cmd(f"task:={TASK}", "step_gate:=true", "action_timeout:=60.0", "metrics_period:=0.05"),
                   tmp_path / "sim.log")
-    d = Driver("gate_driver")
+    d = driver("gate_driver", child)
     d.on_state = lambda s: d.act(s, policy(s.tick)) if not s.done else None
     try:
         d.connect(child)
-        d.permit_pub.publish(permit_msg.encode(10))
-        spin_until(d.ex, lambda: d.states and d.states[-1].tick == 10, 60, "tick 10", child)
-        # the node reports tick 10 in two metrics messages published after tick 10 was reached: it is held
-        n = len(d.metrics)
-        spin_until(d.ex, lambda: len(d.metrics) >= n + 2, 30, "two more metrics messages", child)
-        assert d.metrics[-1]["sim/tick"] == 10 and d.states[-1].tick == 10
-        d.permit_pub.publish(permit_msg.encode(25))
-        spin_until(d.ex, lambda: d.states[-1].tick == 25, 60, "tick 25", child)
-        n = len(d.metrics)
-        spin_until(d.ex, lambda: len(d.metrics) >= n + 2, 30, "two more metrics messages", child)
+        for permit in (10, 25):
+            d.permit_pub.publish(permit_msg.encode(permit))
+            spin_until(d.ex, lambda: d.states and d.states[-1].tick == permit, 60, f"tick {permit}", child)
+            # the node itself reports that it stays at the permitted tick over three metrics periods
+            spin_until(d.ex, lambda: sum(m["sim/tick"] == permit for m in d.metrics) >= 3, 30,
+                       f"three metrics messages at tick {permit}", child)
+            assert max(m["sim/tick"] for m in d.metrics) == permit and d.states[-1].tick == permit
     finally:
-        d.close()
         rc = child.stop()
     assert rc == 0
-    assert [s.tick for s in d.states] == list(range(26)) and d.metrics[-1]["sim/tick"] == 25
+    assert [s.tick for s in d.states] == list(range(26))
 
 
-def test_free_run_steps_without_actions(ros, tmp_path):
+def test_free_run_steps_without_actions(driver, tmp_path):
     child = Child(sim_bridge_cmd(f"task:={TASK}", "mode:=free_run", "free_run_rate:=200.0", "seed:=2"),
                   tmp_path / "sim.log")
-    d = Driver("free_driver")
+    d = driver("free_driver", child)
     try:
         d.connect(child)
         spin_until(d.ex, lambda: len(d.states) >= 30, 60, "30 free-running ticks", child)
     finally:
-        d.close()
         rc = child.stop()
     assert rc == 0
     ticks = [s.tick for s in d.states]
@@ -230,16 +235,18 @@ def test_bad_parameter_fails_at_startup_naming_it(tmp_path, param, expected):
     assert rc == 2 and expected in child.log, child.log
 
 
-def test_sigint_before_start_exits_zero(ros, tmp_path):
+def test_sigint_before_start_exits_zero(tmp_path):
     child = Child(sim_bridge_cmd(f"task:={TASK}", "wait_for_subscribers:=5"), tmp_path / "sim.log")
-    node = rclpy.create_node("sigint_probe")
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    pub = node.create_publisher(JointState, topics.ACTION, qos.ACTION)
-    try:
-        spin_until(ex, lambda: pub.get_subscription_count() > 0, 60, "sim_bridge up", child)
-    finally:
-        ex.shutdown(timeout_sec=0.0)
-        node.destroy_node()
+    child.wait_for_output("up, mode=", 60)
+    with ros_session() as ctx:
+        node = rclpy.create_node("sigint_probe", context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        pub = node.create_publisher(JointState, topics.ACTION, qos.ACTION)
+        try:
+            spin_until(ex, lambda: pub.get_subscription_count() > 0, 60, "sim_bridge up", child)
+        finally:
+            ex.shutdown(timeout_sec=0.0)
+            node.destroy_node()
     child.proc.send_signal(signal.SIGINT)
     assert child.wait(timeout=20) == 0, child.log

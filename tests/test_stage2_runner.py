@@ -116,3 +116,37 @@ def test_train_main_runs_a_maze_task_from_the_yaml(tmp_path, capsys):
 def test_config_rejects_bad_hidden_sizes():
     with pytest.raises(ValueError, match="trainer.critic_hidden"):
         dataclasses.replace(tiny_cfg(), critic_hidden=[0])
+
+
+def test_bc_sac_clones_the_demonstrations_file_before_sac(tmp_path):
+    from sim_bridge.dataset import write_dataset
+    from stage2_helpers import OBS_LABELS
+
+    g = np.random.default_rng(0)
+    episodes = []
+    for i in range(3):
+        obs = g.uniform(-1, 1, (40, 6)).astype(np.float32)
+        episodes.append({"observations": obs, "actions": np.tanh(obs[:, 4:6]), "rewards": np.zeros(40),
+                         "terminals": np.zeros(40, bool), "timeouts": np.eye(1, 40, 39, dtype=bool)[0],
+                         "layout_seed": i, "success": False})
+    meta = {"env_name": "toy_point", "env_version": "1", "obs_labels": list(OBS_LABELS), "agent_centric": [],
+            "act_dim": 2, "planner": "test", "seed": 0}
+    write_dataset(tmp_path / "demos.h5", episodes, meta)
+    cfg = tiny_cfg("bc_sac", total_steps=20, learning_starts=1000, bc_steps=400, lr_actor=3e-3,
+                   dataset=str(tmp_path / "demos.h5"), run_dir=str(tmp_path / "run"))
+    from skill_critic_ros.core.algo import Agent
+
+    untrained = Agent.build(cfg, ToyPointEnv().spec)
+    learner = _run(cfg, None)["learner"]
+    assert learner.bc_done
+    obs, demo = torch.from_numpy(episodes[0]["observations"]), torch.from_numpy(episodes[0]["actions"])
+    with torch.no_grad():
+        err_before = torch.mean((torch.tanh(untrained.flat(obs)[0]) - demo) ** 2)
+        err_after = torch.mean((torch.tanh(learner.agent.flat(obs)[0]) - demo) ** 2)
+    assert err_after < 0.25 * err_before, (err_before, err_after)
+    with open(tmp_path / "run" / "metrics.csv") as f:
+        assert any(r.get("bc/loss") for r in csv.DictReader(f))
+    meta["obs_labels"] = [f"x{i}" for i in range(6)]
+    write_dataset(tmp_path / "other.h5", episodes, meta)
+    with pytest.raises(CheckpointMismatchError, match="demonstrations"):
+        _run(dataclasses.replace(cfg, dataset=str(tmp_path / "other.h5"), run_dir=str(tmp_path / "run2")), None)

@@ -29,6 +29,8 @@ import numpy as np
 import torch
 
 from skill_critic_ros.config import Param, resolve
+from skill_critic_ros.core.critics import use_inplace_activations
+from skill_critic_ros.core.distributions import sample_gaussian
 from skill_critic_ros.core.flat_sac import FlatActor, FlatSAC
 from skill_critic_ros.core.hl import HighLevel, SkillPolicy
 from skill_critic_ros.core.io import CheckpointMismatchError
@@ -221,6 +223,7 @@ class Agent:
         self.hl, self.ll, self.decoder, self.residual, self.flat = hl, ll, decoder, residual, flat
         self.residual_weight = float(residual_weight)
         self.ll_finetune = algo not in ("skill_critic", "reskill")  # warm-up first for these two
+        self._eye = torch.eye(self.H)
         self.hl_gen = torch.Generator().manual_seed(int(seed) * 2 + 11)
         self.ll_gen = torch.Generator().manual_seed(int(seed) * 2 + 12)
         expected = {
@@ -234,6 +237,9 @@ class Agent:
         if have != expected:
             raise ValueError(f"Agent for {algo!r} needs networks {expected}, got {have}")
         self._ll_modules = {n: getattr(self, n) for n in ("ll", "decoder", "residual", "flat") if getattr(self, n) is not None}
+        for net in (hl, *self._ll_modules.values()):
+            if net is not None:
+                use_inplace_activations(net)  # these are this Agent's own copies
 
     @classmethod
     def build(cls, cfg: AlgoConfig, spec, skill_model=None, seed: int | None = None) -> "Agent":
@@ -296,9 +302,11 @@ class Agent:
         if not 0 <= int(k) < self.H:
             raise ValueError(f"time index k = {k} outside [0, {self.H})")
         zt = torch.as_tensor(np.asarray(z, np.float32)).reshape(1, self.nz)
-        oh = one_hot_k(torch.tensor([int(k)]), self.H)
-        if self.ll is not None:  # skill_critic
-            a, _, _, _ = self.ll.sample(o, zt, oh, self.ll_gen, deterministic or not self.ll_finetune)
+        oh = self._eye[int(k)].unsqueeze(0)  # one_hot(k)
+        if self.ll is not None:  # skill_critic; during the warm-up: the mean (= decoder mean)
+            mean, log_std = self.ll(o, zt, oh)
+            u = mean if deterministic or not self.ll_finetune else sample_gaussian(mean, log_std, self.ll_gen)
+            a = torch.tanh(u)
         else:  # spirl, reskill: the decoder mean (+ residual)
             a = torch.tanh(self.decoder(o, zt, oh))
             if self.residual is not None and self.ll_finetune:
@@ -532,6 +540,11 @@ class Learner:
             return {}
         if demos is None:
             raise ValueError(f"bc_sac needs demonstrations (parameter '{NODE}.dataset')")
+        labels = getattr(demos, "obs_labels", None)
+        if labels is not None and tuple(labels) != tuple(self.spec.obs_labels):
+            raise CheckpointMismatchError(
+                f"demonstrations have observations {list(labels)}, env '{self.spec.name}' has {list(self.spec.obs_labels)}"
+            )
         rng = np.random.default_rng(self.cfg.seed * 2 + 16)
         loss = self.ll.behaviour_clone(
             demos.observations, demos.actions, self.cfg.bc_steps, self.cfg.batch_size_ll, rng, progress

@@ -92,7 +92,19 @@ class TwinQ(nn.Module):
 
     def min_q(self, obs: torch.Tensor, *extras: torch.Tensor, detach_params: bool = False) -> torch.Tensor:
         """min_i Q_i (B,): clipped double-Q estimate."""
-        return self(obs, *extras, detach_params=detach_params).min(0).values
+        q = self(obs, *extras, detach_params=detach_params)
+        return torch.minimum(q[0], q[1]) if self.n_q == 2 else q.min(0).values
+
+
+def use_inplace_activations(module: nn.Module) -> nn.Module:
+    """Switch every ReLU/LeakyReLU of ``module`` to in-place (autograd-safe after a Linear layer).
+
+    Saves one pass over each hidden activation, which is memory-bound here (~0.1 ms per 256x256).
+    """
+    for m in module.modules():
+        if isinstance(m, (nn.ReLU, nn.LeakyReLU)):
+            m.inplace = True
+    return module
 
 
 def make_target(net: nn.Module) -> nn.Module:

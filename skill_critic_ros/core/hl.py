@@ -19,7 +19,7 @@ import copy
 import torch
 from torch import nn
 
-from skill_critic_ros.core.critics import SoftActorCritic, TwinQ, twin_q_loss
+from skill_critic_ros.core.critics import SoftActorCritic, TwinQ, twin_q_loss, use_inplace_activations
 from skill_critic_ros.core.distributions import clamp_log_std, diag_gaussian_kl, sample_gaussian
 from skill_critic_ros.core.nets import FeatureMLP
 from skill_critic_ros.core.objectives import hl_policy_loss, temperature_loss
@@ -91,7 +91,7 @@ class HighLevel(SoftActorCritic):
         **sac_kw,
     ) -> None:
         super().__init__(policy, TwinQ(obs_low, obs_high, policy.nz, critic_hidden), generator, **sac_kw)
-        self.prior = copy.deepcopy(prior).requires_grad_(False)
+        self.prior = use_inplace_activations(copy.deepcopy(prior).requires_grad_(False))
         self.frozen["prior"] = self.prior
         self.gamma_z, self.delta_z = float(gamma_z), float(delta_z)
 

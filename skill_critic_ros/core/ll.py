@@ -27,7 +27,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from skill_critic_ros.core.critics import SoftActorCritic, TwinQ, twin_q_loss
+from skill_critic_ros.core.critics import SoftActorCritic, TwinQ, twin_q_loss, use_inplace_activations
 from skill_critic_ros.core.distributions import clamp_log_std, tanh_gaussian_sample
 from skill_critic_ros.core.nets import FeatureMLP
 from skill_critic_ros.core.objectives import LL_PRIORS, ll_divergence, ll_policy_loss, temperature_loss
@@ -128,7 +128,7 @@ class LowLevel(SoftActorCritic):
         self.H, self.nz, self.act_dim = int(H), int(nz), policy.act_dim
         critic = TwinQ(obs_low, obs_high, self.nz + self.H + self.act_dim, critic_hidden)
         super().__init__(policy, critic, generator, **sac_kw)
-        self.prior = copy.deepcopy(decoder).requires_grad_(False)
+        self.prior = use_inplace_activations(copy.deepcopy(decoder).requires_grad_(False))
         self.frozen["prior"] = self.prior
         self.gamma, self.delta_a, self.log_sigma_a = float(gamma), float(delta_a), float(log_sigma_a)
         self.qa_target_mode, self.ll_prior, self.arrival_regulariser = qa_target_mode, ll_prior, arrival_regulariser

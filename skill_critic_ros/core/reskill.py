@@ -15,7 +15,7 @@ import copy
 import torch
 from torch import nn
 
-from skill_critic_ros.core.critics import SoftActorCritic, TwinQ, twin_q_loss
+from skill_critic_ros.core.critics import SoftActorCritic, TwinQ, twin_q_loss, use_inplace_activations
 from skill_critic_ros.core.distributions import clamp_log_std, tanh_gaussian_sample
 from skill_critic_ros.core.ll import one_hot_k
 from skill_critic_ros.core.nets import FeatureMLP
@@ -73,7 +73,7 @@ class ResidualLearner(SoftActorCritic):
         self.H, self.act_dim, self.weight = residual.H, residual.act_dim, float(weight)
         critic = TwinQ(obs_low, obs_high, nz + self.H + self.act_dim, critic_hidden)
         super().__init__(residual, critic, generator, **sac_kw)
-        self.decoder = copy.deepcopy(decoder).requires_grad_(False)
+        self.decoder = use_inplace_activations(copy.deepcopy(decoder).requires_grad_(False))
         self.frozen["decoder"] = self.decoder
         self.gamma, self.target_entropy = float(gamma), float(target_entropy)
 

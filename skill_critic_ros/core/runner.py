@@ -155,34 +155,40 @@ class Collector:
 # ----------------------------------------------------------------------------------------------------
 # Progress reporting
 # ----------------------------------------------------------------------------------------------------
-class Progress:
-    """A periodic one-line report: steps, env steps/s, updates/s, ETA, latest return/eval."""
+class RateMeter:
+    """Events per second between successive ``rates`` calls (env steps and gradient updates)."""
 
-    def __init__(self, cfg: AlgoConfig, start_step: int, write: Callable[[str], None]) -> None:
-        self.cfg, self.write = cfg, write
-        self.t0 = self.t_last = time.perf_counter()
-        self.start_step = self.step_last = start_step
-        self.updates_last = 0
-        self.last_return = math.nan
-        self.last_eval = math.nan
+    def __init__(self, step: int, updates: int) -> None:
+        self.t_last, self.step_last, self.updates_last = time.perf_counter(), step, updates
 
     def rates(self, step: int, updates: int) -> tuple[float, float]:
         """(env steps/s, updates/s) since the previous call."""
         now = time.perf_counter()
         dt = max(now - self.t_last, 1e-9)
-        rates = ((step - self.step_last) / dt, (updates - self.updates_last) / dt)
+        out = ((step - self.step_last) / dt, (updates - self.updates_last) / dt)
         self.t_last, self.step_last, self.updates_last = now, step, updates
-        return rates
+        return out
+
+
+class Progress:
+    """A periodic one-line report: steps, env steps/s, updates/s, ETA, latest return and eval success."""
+
+    def __init__(self, cfg: AlgoConfig, start_step: int, updates: int, write: Callable[[str], None]) -> None:
+        self.cfg, self.write = cfg, write
+        self.t0 = time.perf_counter()
+        self.start_step = start_step
+        self.meter = RateMeter(start_step, updates)
+        self.last_return = math.nan
+        self.last_eval = math.nan
 
     def maybe_report(self, step: int, updates: int, force: bool = False) -> None:
         if self.cfg.progress_interval_s <= 0:
             return
         now = time.perf_counter()
-        if not force and now - self.t_last < self.cfg.progress_interval_s:
+        if not force and now - self.meter.t_last < self.cfg.progress_interval_s:
             return
-        sps, ups = self.rates(step, updates)
-        done = step - self.start_step
-        avg = done / max(now - self.t0, 1e-9)
+        sps, ups = self.meter.rates(step, updates)
+        avg = (step - self.start_step) / max(now - self.t0, 1e-9)
         eta = (self.cfg.total_steps - step) / avg if avg > 0 else math.inf
         self.write(
             f"[{self.cfg.algo} {self.cfg.task}] step {step}/{self.cfg.total_steps} "
@@ -206,18 +212,22 @@ def _stderr(line: str) -> None:
 # ----------------------------------------------------------------------------------------------------
 # The runner
 # ----------------------------------------------------------------------------------------------------
-def load_inputs(cfg: AlgoConfig, spec):
-    """(skill_model, demos) that ``cfg.algo`` needs, loaded from the configured paths."""
-    skill_model = demos = None
-    if cfg.hierarchical:
-        from skill_critic_ros.core.skills import load_skill_checkpoint
+def load_skill_model(cfg: AlgoConfig, spec):
+    """The Stage 1 model at ``cfg.skill_checkpoint`` (checked against ``spec``), or None for flat algos."""
+    if not cfg.hierarchical:
+        return None
+    from skill_critic_ros.core.skills import load_skill_checkpoint
 
-        skill_model, _ = load_skill_checkpoint(cfg.path("skill_checkpoint"), spec)
-    if cfg.algo == "bc_sac":
-        from sim_bridge.dataset import load_dataset
+    return load_skill_checkpoint(cfg.path("skill_checkpoint"), spec)[0]
 
-        demos = load_dataset(cfg.path("dataset"))
-    return skill_model, demos
+
+def load_demos(cfg: AlgoConfig):
+    """The demonstrations at ``cfg.dataset`` for bc_sac, else None."""
+    if cfg.algo != "bc_sac":
+        return None
+    from sim_bridge.dataset import load_dataset
+
+    return load_dataset(cfg.path("dataset"))
 
 
 def check_resumable(saved: dict, cfg: AlgoConfig) -> None:
@@ -247,8 +257,8 @@ def run_training(
     env = env if env is not None else make_task_env(cfg)
     eval_env = eval_env if eval_env is not None else make_task_env(cfg)
     spec = env.spec
-    if skill_model is None and demos is None:
-        skill_model, demos = load_inputs(cfg, spec)
+    skill_model = skill_model if skill_model is not None else load_skill_model(cfg, spec)
+    demos = demos if demos is not None else load_demos(cfg)
     run_dir = Path(cfg.path("run_dir"))
     ckpt_path = run_dir / CHECKPOINT_NAME
 
@@ -282,11 +292,11 @@ def run_training(
         write(f"[{cfg.algo}] behaviour cloning for {cfg.bc_steps} steps")
         logger.log(env_steps, learner.pretrain(demos))
 
-    progress = Progress(cfg, env_steps, write)
-    rates_clock = Progress(cfg, env_steps, write)  # separate counters for logged rates
-
     def total_updates() -> int:
         return sum(p.updates for p in (learner.hl, learner.ll) if p is not None)
+
+    progress = Progress(cfg, env_steps, total_updates(), write)
+    log_rates = RateMeter(env_steps, total_updates())  # the rates written to the metrics
 
     def save_checkpoint() -> None:
         atomic_torch_save(
@@ -339,7 +349,7 @@ def run_training(
             c.obs = next_obs
 
         if env_steps % cfg.log_interval == 0:
-            sps, ups = rates_clock.rates(env_steps, total_updates())
+            sps, ups = log_rates.rates(env_steps, total_updates())
             logger.log(env_steps, {**last_metrics, "rate/env_steps_per_s": sps, "rate/updates_per_s": ups,
                                    "schedule/warmup": float(learner.in_warmup(env_steps))})
         if cfg.eval_interval and env_steps % cfg.eval_interval == 0:

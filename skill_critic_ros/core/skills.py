@@ -2,8 +2,10 @@
 
 A *skill* is a window of H consecutive demonstration actions a_0..H-1. The model has three parts:
 
-* encoder q(u | a_0..H-1[, s_0..H-1]): one LSTM layer over the window, its last output through a linear
-  layer to the mean and log-std of a diagonal Gaussian (the skill posterior);
+* encoder q(u | s_0..H-1, a_0..H-1): one LSTM layer over the window (actions, and by default the
+  normalised agent-centric state features as the paper's q(z | s, a); ``encoder_uses_states=False``
+  gives SPiRL's action-only encoder), its last output through a linear layer to the mean and log-std
+  of a diagonal Gaussian (the skill posterior);
 * decoder g(s, z, k): a state-conditioned FeatureMLP over [agent-centric features of s, z, one_hot(k)],
   k = steps since the skill started; it outputs a PRE-TANH action mean m, the action is tanh(m);
 * skill prior p(u | s_0): a FeatureMLP on the first state of the window, diagonal Gaussian.
@@ -65,7 +67,7 @@ class SkillModelConfig:
     z_bound: float | None = 2.0  # None (or 0) disables the squash: z = u
     log_sigma_a: float = -3.0  # action prior N(m, exp(log_sigma_a)) in pre-tanh space
     encoder_hidden: int = 128
-    encoder_uses_states: bool = False  # feed normalised features of s_t to the LSTM with a_t
+    encoder_uses_states: bool = True  # q(u | s, a) as the paper (SkiLD); False: actions only (SPiRL)
     decoder_hidden: tuple[int, ...] = (128,) * 5
     prior_hidden: tuple[int, ...] = (128,) * 6
     activation: str = "leaky_relu"

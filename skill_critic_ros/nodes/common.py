@@ -189,20 +189,21 @@ def run_node(node_factory: Callable[[list[str]], Node], argv: Sequence[str] | No
         print(f"{prog}: {e}", file=sys.stderr)
         return EXIT_BAD_PARAM
     rclpy.init(args=[prog, *argv])
-    node = None
-    executor = make_executor()
+    node = executor = None
     try:
         try:
             node = node_factory(argv)
         except ParamError as e:
             print(f"{prog}: {e}", file=sys.stderr, flush=True)
             return EXIT_BAD_PARAM
+        executor = make_executor()
         executor.add_node(node)
         spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        executor.shutdown(timeout_sec=0.0)
+        if executor is not None:
+            executor.shutdown(timeout_sec=0.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

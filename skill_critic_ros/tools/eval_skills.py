@@ -15,6 +15,10 @@
    rangefinder reading is below the particle radius + ``contact_margin``: the rays start at the particle
    centre, so a reading of one radius means touching; with 16 rays the smallest reading overestimates
    the wall distance by at most 1/cos(11.25 deg) = 2 %); mean speed; goal reached.
+   Default horizon and maze size are those of the Stage 2 tasks (2000-step episodes, sides 15-21
+   cells). Short episodes in small mazes cap the coverage of any policy: the cells it can enter are
+   bounded by its travel distance (about 1 cell per metre at the demonstrations' ~2.8 m/s), while
+   random forces on this lightly damped point mass already drift at ~1.3 m/s.
 3. ``trajectories_<j>.png``: the prior, unit and random trajectories drawn over a few of the mazes.
 
 Writes ``eval.json`` (all numbers) and the PNGs to ``out``; prints the numbers as a table.
@@ -31,7 +35,7 @@ import numpy as np
 import torch
 
 from skill_critic_ros import config
-from skill_critic_ros.core.distributions import diag_gaussian_kl
+from skill_critic_ros.core.distributions import diag_gaussian_kl, sample_gaussian
 from skill_critic_ros.core.io import CheckpointError
 from skill_critic_ros.core.skills import SkillModel, load_skill_checkpoint
 from skill_critic_ros.core.windows import WindowSampler
@@ -68,7 +72,7 @@ def heldout_reconstruction(model: SkillModel, dataset, episodes, max_windows: in
     for i in range(0, len(ids), 1024):
         obs, act = sampler.gather(ids[i : i + 1024])
         mu, log_std = model.encode(act, obs)
-        u = mu + log_std.exp() * torch.randn(mu.shape, generator=gen)
+        u = sample_gaussian(mu, log_std, gen)
         for key, lat in (("rec_sample", u), ("rec_mean", mu)):
             m = model.decode_window(obs, model.squash_z(lat))
             sums[key] += float(0.5 * ((torch.tanh(m) - act) ** 2).mean()) * obs.shape[0]
