@@ -126,6 +126,24 @@ def bench_sim(node, ex, n: int, task: str, executor: str) -> float:
         _stop(proc)
 
 
+def bench_in_process(n: int, task: str) -> float:
+    """sim_bridge's own per-tick work without transport: decode an action, step, encode the state."""
+    from sim_bridge import make_env
+    from sim_bridge.stepping import EpisodeRunner, Lockstep
+
+    ls = Lockstep(EpisodeRunner(make_env(task)), action_timeout=60.0, initial_seed=0)
+    labels = list(ls.runner.env.spec.obs_labels)
+    (rec,) = ls.advance(0.0)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        a = action_msg.decode(action_msg.encode(rec.tick, rec.episode, np.array([0.3, -0.2], np.float32)), 2)
+        ls.offer_action(a.tick, a.episode, a.action)
+        for rec in ls.advance(0.0):
+            state_msg.encode(rec.tick, rec.episode, rec.step, rec.obs, labels, rec.reward, rec.terminated,
+                             rec.truncated, rec.seed, rec.tick * 10_000_000)
+    return n / (time.perf_counter() - t0)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--ticks", type=int, default=3000)
@@ -135,7 +153,8 @@ def main() -> None:
     node = rclpy.create_node("lockstep_bench")
     ex = SingleThreadedExecutor()
     ex.add_node(node)
-    rows = []
+    rows = [(f"sim_bridge work per tick in-process, no transport ({args.task}; includes the action encode)",
+             bench_in_process(args.ticks, args.task))]
     for executor in ("single", "events"):
         rows.append((f"bare rclpy ping-pong (echo process), executor={executor}",
                      bench_pingpong(node, ex, args.ticks, executor)))

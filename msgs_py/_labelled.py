@@ -133,6 +133,8 @@ def get_finite(kind: str, label: str, value: float) -> float:
 
 def check_labels(kind: str, names: Sequence[str], start: int, expected: Sequence[str]) -> None:
     """The payload labels name[start:] must equal ``expected`` (same count, same order)."""
+    if tuple(names[start:]) == tuple(expected):
+        return
     got = len(names) - start
     if got != len(expected):
         raise DecodeError(f"{kind}.name: expected {len(expected)} payload values after the header, got {got}")

@@ -24,6 +24,7 @@ import numpy as np
 from msgs_py._labelled import (
     DecodeError,
     check_int,
+    check_labels,
     check_unique_labels,
     finite_payload,
     float_payload,
@@ -33,7 +34,6 @@ from msgs_py._labelled import (
     pack,
     stamp_to_ns,
     unpack,
-    check_labels,
 )
 
 KIND = "state"

@@ -21,6 +21,9 @@ from typing import Callable, Sequence
 
 import rclpy.logging
 from rclpy.clock import Clock, ClockType
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Int64, String, UInt64
 
 from msgs_py import action as action_msg
 from msgs_py import clock as clock_msg
@@ -30,13 +33,10 @@ from msgs_py import qos, topics
 from msgs_py import reset as reset_msg
 from msgs_py import state as state_msg
 from msgs_py import step_permit as permit_msg
-from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Int64, String, UInt64
-from skill_critic_ros.config import Param, ParamError
-from skill_critic_ros.nodes.common import DropCounter, ParamNode, format_help, log_startup, run_node
 from sim_bridge.env_api import Env
 from sim_bridge.stepping import APPLIED, DUPLICATE, MISMATCHED, STALE, EpisodeRunner, FreeRun, Lockstep, TickRecord
+from skill_critic_ros.config import Param, ParamError
+from skill_critic_ros.nodes.common import DropCounter, ParamNode, format_help, log_startup, run_node
 
 NODE_NAME = "sim_bridge"
 LOCKSTEP, FREE_RUN = "lockstep", "free_run"
@@ -49,7 +49,7 @@ SCHEMA: tuple[Param, ...] = (
           1e-6, 10.0),
     Param("max_episode_steps", int, "time limit per episode (truncation); 0 = the env's own limit", 0, 10**9),
     Param("seed", int, "seed of the first reset; -1 = unseeded", -1, 2**53),
-    Param("action_timeout", float, "lockstep: seconds to wait for an action before applying zeros", 0.001, 3600.0),
+    Param("action_timeout", float, "lockstep: seconds to wait for an action before applying zeros", 0.01, 3600.0),
     Param("free_run_rate", float, "free_run: ticks per wall-clock second", 0.1, 100000.0),
     Param("step_gate", bool, "clock gate: publish no tick above the latest step_permit (off: run freely)"),
     Param("wait_for_subscribers", int, "number of subscribers on 'state' before tick 0 is published", 0, 1000),
@@ -96,17 +96,20 @@ class SimBridge(ParamNode):
         self._action_topic = self.resolve_topic_name(topics.ACTION)
         self.create_subscription(JointState, topics.ACTION, self.drops.guard(
             self._action_topic, lambda m: action_msg.decode(m, act_dim), self._on_action), qos.ACTION)
-        self.create_subscription(Int64, topics.RESET, self.drops.guard(
-            self.resolve_topic_name(topics.RESET), reset_msg.decode, self._on_reset), qos.RESET)
-        if p["step_gate"]:
-            self.create_subscription(UInt64, topics.STEP_PERMIT, self.drops.guard(
-                self.resolve_topic_name(topics.STEP_PERMIT), permit_msg.decode, self._on_permit),
-                qos.STEP_PERMIT)
+        reset_topic = self.resolve_topic_name(topics.RESET)
+        self.create_subscription(Int64, topics.RESET, self.drops.guard(reset_topic, reset_msg.decode, self._on_reset),
+                                 qos.RESET)
         self.drops.declare(self._action_topic, ("malformed", STALE, MISMATCHED, DUPLICATE))
+        self.drops.declare(reset_topic, ("malformed",))
+        if p["step_gate"]:
+            permit_topic = self.resolve_topic_name(topics.STEP_PERMIT)
+            self.create_subscription(UInt64, topics.STEP_PERMIT, self.drops.guard(
+                permit_topic, permit_msg.decode, self._on_permit), qos.STEP_PERMIT)
+            self.drops.declare(permit_topic, ("malformed",))
         # timers (steady clock)
         self._start_timer = self.create_timer(0.02, self._try_start, clock=self._steady)
-        if self._lockstep:  # watchdog for the action timeout; resolution action_timeout / 4
-            self.create_timer(max(p["action_timeout"] / 4.0, 0.0005), self._advance, clock=self._steady)
+        if self._lockstep:  # watchdog of the action timeout, resolution action_timeout / 4 (>= 2.5 ms)
+            self.create_timer(p["action_timeout"] / 4.0, self._advance, clock=self._steady)
         else:
             self.create_timer(1.0 / p["free_run_rate"], self._free_run_tick, clock=self._steady)
         if p["metrics_period"] > 0:

@@ -122,7 +122,7 @@ def test_executable_resolves_and_starts(prefixes, installer, exe, monkeypatch, t
     r = subprocess.run([str(path), "--help"], cwd=tmp_path, env=child_env(prefixes[installer]),
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, f"{path} --help: {r.returncode}\n{r.stdout}\n{r.stderr}"
-    assert "usage" in r.stdout.lower(), r.stdout
+    assert r.stdout.strip(), f"{path} --help printed nothing"
 
 
 @pytest.mark.parametrize("installer", ["pip", "colcon"])

@@ -224,7 +224,7 @@ def test_free_run_steps_without_actions(driver, tmp_path):
 
 
 @pytest.mark.parametrize("param,expected", [
-    ("action_timeout:=-1.0", "sim_bridge.action_timeout' = -1.0: allowed float in [0.001, 3600.0]"),
+    ("action_timeout:=-1.0", "sim_bridge.action_timeout' = -1.0: allowed float in [0.01, 3600.0]"),
     ("mode:=fast", "sim_bridge.mode' = 'fast': allowed one of 'lockstep', 'free_run'"),
     ("task:=no_such_maze", "sim_bridge.task' = 'no_such_maze'"),
     ("bogus:=1", "unknown parameter 'sim_bridge.bogus'"),

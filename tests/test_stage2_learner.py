@@ -220,3 +220,21 @@ def test_hierarchical_algorithms_require_a_skill_model_and_a_unit_action_box():
     wide = dataclasses.replace(spec, act_low=np.full(2, -2.0, np.float32), act_high=np.full(2, 2.0, np.float32))
     with pytest.raises(ValueError, match=r"\[-1, 1\]"):
         Learner(tiny_cfg("sac"), wide, None)
+
+
+def test_agent_rejects_malformed_inputs_with_clear_errors():
+    spec = toy_spec()
+    agent = Agent.build(tiny_cfg("skill_critic"), spec, tiny_skill_model(spec, H=H, nz=NZ))
+    obs = np.zeros(6, np.float32)
+    z = agent.select_skill(obs)
+    with pytest.raises(ValueError, match="observation must be 6"):
+        agent.select_skill(np.zeros(5))
+    with pytest.raises(ValueError, match="finite"):
+        agent.act(np.full(6, np.nan), z, 0)
+    with pytest.raises(ValueError, match="skill z must be 3"):
+        agent.act(obs, np.zeros(4), 0)
+    with pytest.raises(ValueError, match="time index"):
+        agent.act(obs, z, H)
+    frozen = obs.copy()
+    frozen.flags.writeable = False  # e.g. an array viewing a ROS message buffer
+    assert agent.act(frozen, z, 0).shape == (2,)

@@ -207,6 +207,7 @@ class Agent:
     def __init__(
         self,
         algo: str,
+        obs_dim: int,
         H: int,
         nz: int,
         act_dim: int,
@@ -219,7 +220,7 @@ class Agent:
         residual_weight: float = 0.0,
         seed: int = 0,
     ) -> None:
-        self.algo, self.H, self.nz, self.act_dim = algo, int(H), int(nz), int(act_dim)
+        self.algo, self.obs_dim, self.H, self.nz, self.act_dim = algo, int(obs_dim), int(H), int(nz), int(act_dim)
         self.hl, self.ll, self.decoder, self.residual, self.flat = hl, ll, decoder, residual, flat
         self.residual_weight = float(residual_weight)
         self.ll_finetune = algo not in ("skill_critic", "reskill")  # warm-up first for these two
@@ -259,7 +260,7 @@ class Agent:
         all_obs = range(spec.obs_dim)
         if not cfg.hierarchical:
             flat = FlatActor(spec.obs_low, spec.obs_high, spec.act_dim, cfg.actor_hidden)
-            return cls(cfg.algo, 1, 0, spec.act_dim, flat=flat, seed=seed)
+            return cls(cfg.algo, spec.obs_dim, 1, 0, spec.act_dim, flat=flat, seed=seed)
         if skill_model is None:
             raise ValueError(f"algo {cfg.algo!r} needs a Stage 1 skill model (parameter '{NODE}.skill_checkpoint')")
         sk = skill_model.cfg
@@ -277,11 +278,17 @@ class Agent:
         if cfg.algo == "reskill":
             kw["residual"] = ResidualPolicy(spec.obs_low, spec.obs_high, sk.nz, sk.H, spec.act_dim, cfg.actor_hidden)
             kw["residual_weight"] = cfg.reskill_residual_weight
-        return cls(cfg.algo, sk.H, sk.nz, spec.act_dim, hl=hl, seed=seed, **kw)
+        return cls(cfg.algo, spec.obs_dim, sk.H, sk.nz, spec.act_dim, hl=hl, seed=seed, **kw)
 
     @property
     def hierarchical(self) -> bool:
         return self.hl is not None
+
+    def _obs_tensor(self, obs: np.ndarray) -> torch.Tensor:
+        obs = np.asarray(obs, np.float32)
+        if obs.shape != (self.obs_dim,) or not np.isfinite(obs).all():
+            raise ValueError(f"observation must be {self.obs_dim} finite numbers, got shape {obs.shape}")
+        return torch.tensor(obs).reshape(1, self.obs_dim)  # a copy: the caller may reuse or freeze its array
 
     # ------------------------------------------------------------------ acting
     @torch.inference_mode()
@@ -289,19 +296,22 @@ class Agent:
         """z ~ pi_z(.|s) (z = squash(mean) if deterministic), float32 (nz,); empty for flat algorithms."""
         if self.hl is None:
             return np.zeros(0, np.float32)
-        z, _, _ = self.hl.sample(_batch1(obs), self.hl_gen, deterministic)
+        z, _, _ = self.hl.sample(self._obs_tensor(obs), self.hl_gen, deterministic)
         return z[0].numpy().astype(np.float32, copy=False)
 
     @torch.inference_mode()
     def act(self, obs: np.ndarray, z: np.ndarray, k: int, deterministic: bool = False) -> np.ndarray:
         """LL action in [-1, 1]^A, float32 (A,). ``k`` = steps since the skill was selected (0..H-1)."""
-        o = _batch1(obs)
+        o = self._obs_tensor(obs)
         if self.flat is not None:
             a, _ = self.flat.sample(o, self.ll_gen, deterministic)
             return a[0].numpy()
         if not 0 <= int(k) < self.H:
             raise ValueError(f"time index k = {k} outside [0, {self.H})")
-        zt = torch.as_tensor(np.asarray(z, np.float32)).reshape(1, self.nz)
+        z = np.asarray(z, np.float32)
+        if z.shape != (self.nz,) or not np.isfinite(z).all():
+            raise ValueError(f"skill z must be {self.nz} finite numbers, got shape {z.shape}")
+        zt = torch.tensor(z).reshape(1, self.nz)
         oh = self._eye[int(k)].unsqueeze(0)  # one_hot(k)
         if self.ll is not None:  # skill_critic; during the warm-up: the mean (= decoder mean)
             mean, log_std = self.ll(o, zt, oh)
@@ -358,8 +368,6 @@ class Agent:
         self.ll_gen.set_state(state["ll_gen"])
 
 
-def _batch1(obs: np.ndarray) -> torch.Tensor:
-    return torch.as_tensor(np.asarray(obs, np.float32)).reshape(1, -1)
 
 
 def _load_prefixed(module: torch.nn.Module, prefix: str, state: Mapping[str, torch.Tensor]) -> None:

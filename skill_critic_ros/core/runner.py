@@ -175,8 +175,6 @@ class Progress:
 
     def __init__(self, cfg: AlgoConfig, start_step: int, updates: int, write: Callable[[str], None]) -> None:
         self.cfg, self.write = cfg, write
-        self.t0 = time.perf_counter()
-        self.start_step = start_step
         self.meter = RateMeter(start_step, updates)
         self.last_return = math.nan
         self.last_eval = math.nan
@@ -188,8 +186,7 @@ class Progress:
         if not force and now - self.meter.t_last < self.cfg.progress_interval_s:
             return
         sps, ups = self.meter.rates(step, updates)
-        avg = (step - self.start_step) / max(now - self.t0, 1e-9)
-        eta = (self.cfg.total_steps - step) / avg if avg > 0 else math.inf
+        eta = (self.cfg.total_steps - step) / sps if sps > 0 else math.inf  # at the current rate
         self.write(
             f"[{self.cfg.algo} {self.cfg.task}] step {step}/{self.cfg.total_steps} "
             f"({100.0 * step / self.cfg.total_steps:.1f}%) | {sps:.0f} env steps/s | {ups:.1f} updates/s | "
