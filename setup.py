@@ -17,6 +17,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 # ament launchers under lib/skill_critic_ros/.
 EXECUTABLES = {
     "collect_demos": "sim_bridge.demos:main",
+    "gym_bridge": "sim_bridge.gym_node:main",
     "pretrain": "skill_critic_ros.pretrain_main:main",
     "sim_bridge": "sim_bridge.node:main",
     "train": "skill_critic_ros.train_main:main",

@@ -104,8 +104,9 @@ def worker_ours(n: int, which: str) -> dict:
 
     spec = _maze_spec()
     algo = "sac" if which == "sac" else "skill_critic"
-    cfg = AlgoConfig(algo=algo, critic_hidden=[HIDDEN, HIDDEN], actor_hidden=[HIDDEN, HIDDEN], batch_size_ll=BATCH,
-                     batch_size_hl=BATCH, replay_size_ll=FILL, replay_size_hl=FILL)
+    cfg = AlgoConfig.resolve(overrides=dict(algo=algo, critic_hidden=[HIDDEN, HIDDEN], actor_hidden=[HIDDEN, HIDDEN],
+                                            batch_size_ll=BATCH, batch_size_hl=BATCH, replay_size_ll=FILL,
+                                            replay_size_hl=FILL))
     sm = None
     if algo != "sac":
         torch.manual_seed(0)  # Stage 1 defaults (params/pretrain.yaml): decoder 4x128, prior 6x128
@@ -299,13 +300,13 @@ def worker_runner(n: int, with_updates: bool) -> dict:
     rates = dict(hl_updates_per_skill=1.0, ll_updates_per_step=0.1) if with_updates else dict(
         hl_updates_per_skill=0.0, ll_updates_per_step=0.0)
     with tempfile.TemporaryDirectory() as tmp:
-        cfg = AlgoConfig(algo="skill_critic", total_steps=n, hl_warmup_steps=0, learning_starts=256,
-                         eval_interval=0, eval_episodes=0, checkpoint_interval=0, checkpoint_replay=False,
-                         tensorboard=False, progress_interval_s=0.0, run_dir=tmp, replay_size_ll=n, **rates)
-        c0 = time.process_time()
+        cfg = AlgoConfig.resolve(overrides=dict(
+            algo="skill_critic", total_steps=n, hl_warmup_steps=0, learning_starts=256, eval_interval=0,
+            eval_episodes=0, checkpoint_interval=0, checkpoint_replay=False, tensorboard=False,
+            progress_interval_s=0.0, run_dir=tmp, replay_size_ll=n, **rates))
         summary = run_training(cfg, skill_model=sm, write=lambda s: None)
-        cpu = time.process_time() - c0
-    return {"per_s_wall": n / summary["seconds"], "per_s_cpu": n / cpu, "updates": summary["updates"]}
+    # the loop's own wall time (set-up excluded); CPU time is not separable from the set-up here
+    return {"per_s_wall": n / summary["seconds"], "updates": summary["updates"]}
 
 
 def worker_fusion(n: int) -> dict:
@@ -405,18 +406,21 @@ def main() -> int:
         "ours_ll": "ours: skill_critic LL update", "ours_hl": "ours: skill_critic HL update",
         "runner_collect": "runner: env steps (collect only)", "runner_train": "runner: env steps (default schedule)",
     }
-    print(f"\n{'':38s} {'best /s (wall)':>15s} {'median /s':>10s} {'best /s (cpu)':>14s} {'ms (cpu)':>9s}")
+    print(f"\n{'':38s} {'best /s (wall)':>15s} {'median /s':>10s} {'best /s (cpu)':>14s} {'ms/item':>9s}")
     best: dict[str, float] = {}
     for name, runs in results.items():
         if not runs:
             print(f"{labels[name]:38s} {'n/a':>15s}")
             continue
         walls = [x["per_s_wall"] for x in runs]
-        cpus = [x["per_s_cpu"] for x in runs]
-        best[name] = max(cpus)
         note = f"  ({runs[0]['note']})" if "note" in runs[0] else ""
-        print(f"{labels[name]:38s} {max(walls):15.1f} {statistics.median(walls):10.1f} {max(cpus):14.1f} "
-              f"{1e3 / max(cpus):9.2f}{note}")
+        if "per_s_cpu" in runs[0]:
+            cpus = [x["per_s_cpu"] for x in runs]
+            best[name] = max(cpus)
+            cpu_cols = f"{max(cpus):14.1f} {1e3 / max(cpus):9.2f}"
+        else:
+            cpu_cols = f"{'-':>14s} {1e3 / max(walls):9.2f}"
+        print(f"{labels[name]:38s} {max(walls):15.1f} {statistics.median(walls):10.1f} {cpu_cols}{note}")
     for other in ("sb3", "cleanrl"):
         if "ours_sac" in best and other in best:
             print(f"ratio ours / {labels[other].split(' SAC')[0]} (cpu, best): {best['ours_sac'] / best[other]:.2f}x")

@@ -2,7 +2,7 @@
 
 Wire type std_msgs/UInt8MultiArray::
 
-    layout.dim[0].label = "layout=skill_critic_ros.weights/1 policy=hl version=12"
+    layout.dim[0].label = "layout=skill_critic_ros.weights/1 policy=hl version=12 [valid_until=5100]"
     layout.dim[0].size = layout.dim[0].stride = number of payload bytes; layout.data_offset = 0
     data = the bytes of ``torch.save(state_dict)`` (see :func:`state_dict_to_bytes`)
 
@@ -10,6 +10,12 @@ One topic per policy (``policy_weights/hl``, ``policy_weights/ll``) with TRANSIE
 depth 1, so a policy node that (re)starts late receives exactly the newest weights of its own policy and
 never the other policy's. ``policy`` in the label guards against miswired remaps; ``version`` increases
 with every publication, receivers ignore versions not newer than the one they hold.
+
+``valid_until`` (optional) makes acting exact under training: these weights may be used for a state only
+while its env-step index n = tick - episode (:func:`env_step_index`, the number of env steps the
+simulation took before that state) is below ``valid_until``. For a state with n >= valid_until the
+publisher (the trainer) will publish newer weights, and a lockstep receiver waits for them. Without it
+the weights hold until newer ones arrive (e.g. a checkpoint published for evaluation).
 """
 from __future__ import annotations
 
@@ -26,24 +32,42 @@ POLICIES = ("hl", "ll")
 MAX_BYTES = 2**32 - 1  # MultiArrayDimension.size is a uint32
 
 
+def env_step_index(tick: int, episode: int) -> int:
+    """Env steps the simulation took before the state (tick, episode): every state is either the result
+    of one env step or step 0 of an episode, and episode e has e episodes before it, so n = tick - episode."""
+    return int(tick) - int(episode)
+
+
 @dataclass(frozen=True)
 class Weights:
     policy: str     # "hl" or "ll"
     version: int
     payload: bytes  # torch.save'd state dict
+    valid_until: int | None = None  # usable for states with env_step_index < valid_until; None = no limit
+
+    def covers(self, env_step: int) -> bool:
+        """May these weights act on a state whose env-step index is ``env_step``?"""
+        return self.valid_until is None or env_step < self.valid_until
 
 
-def encode(policy: str, version: int, payload: bytes) -> UInt8MultiArray:
+def _check_uint(what: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_EXACT_INT:
+        raise ValueError(f"{KIND}.{what} = {value!r}: allowed int in [0, 2^53]")
+    return value
+
+
+def encode(policy: str, version: int, payload: bytes, valid_until: int | None = None) -> UInt8MultiArray:
     if policy not in POLICIES:
         raise ValueError(f"{KIND}.policy = {policy!r}: allowed {POLICIES}")
-    if isinstance(version, bool) or not isinstance(version, int) or not 0 <= version <= MAX_EXACT_INT:
-        raise ValueError(f"{KIND}.version = {version!r}: allowed int in [0, 2^53]")
+    _check_uint("version", version)
+    label = f"layout={LAYOUT} policy={policy} version={version}"
+    if valid_until is not None:
+        label += f" valid_until={_check_uint('valid_until', valid_until)}"
     payload = bytes(payload)
     if not 0 < len(payload) <= MAX_BYTES:
         raise ValueError(f"{KIND}.data: {len(payload)} bytes, allowed 1 .. {MAX_BYTES}")
     msg = UInt8MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=f"layout={LAYOUT} policy={policy} version={version}",
-                                          size=len(payload), stride=len(payload))]
+    msg.layout.dim = [MultiArrayDimension(label=label, size=len(payload), stride=len(payload))]
     msg.layout.data_offset = 0
     msg.data = payload
     return msg
@@ -62,23 +86,28 @@ def decode(msg, policy: str | None = None) -> Weights:
         if not sep or key in fields:
             raise DecodeError(f"{KIND}.layout.dim[0].label: malformed token {token!r} in {dims[0].label!r}")
         fields[key] = val
-    if set(fields) != {"layout", "policy", "version"}:
-        raise DecodeError(f"{KIND}.layout.dim[0].label: expected keys layout, policy, version; "
-                          f"got {sorted(fields)}")
+    if not {"layout", "policy", "version"} <= set(fields) <= {"layout", "policy", "version", "valid_until"}:
+        raise DecodeError(f"{KIND}.layout.dim[0].label: expected keys layout, policy, version "
+                          f"(and optionally valid_until); got {sorted(fields)}")
     if fields["layout"] != LAYOUT:
         raise DecodeError(f"{KIND}.layout.dim[0].label: expected layout {LAYOUT!r}, got {fields['layout']!r}")
     pol = fields["policy"]
     if pol not in POLICIES or (policy is not None and pol != policy):
         want = POLICIES if policy is None else (policy,)
         raise DecodeError(f"{KIND}.policy = {pol!r}: expected one of {want}")
-    ver = fields["version"]
-    if not ver.isdigit() or int(ver) > MAX_EXACT_INT:
-        raise DecodeError(f"{KIND}.version = {ver!r}: expected an int in [0, 2^53]")
+    ver = _get_uint("version", fields["version"])
+    until = _get_uint("valid_until", fields["valid_until"]) if "valid_until" in fields else None
     n = len(msg.data)
     if msg.layout.data_offset != 0 or dims[0].size != n or dims[0].stride != n or n == 0:
         raise DecodeError(f"{KIND}.layout.dim[0].size: {dims[0].size} (stride {dims[0].stride}, offset "
                           f"{msg.layout.data_offset}) does not describe the {n} bytes of data")
-    return Weights(pol, int(ver), bytes(msg.data))
+    return Weights(pol, ver, bytes(msg.data), until)
+
+
+def _get_uint(what: str, text: str) -> int:
+    if not text.isdigit() or int(text) > MAX_EXACT_INT:
+        raise DecodeError(f"{KIND}.{what} = {text!r}: expected an int in [0, 2^53]")
+    return int(text)
 
 
 def state_dict_to_bytes(state_dict: dict) -> bytes:
@@ -103,5 +132,5 @@ def bytes_to_state_dict(payload: bytes) -> dict:
     return sd
 
 
-__all__ = ["Weights", "encode", "decode", "state_dict_to_bytes", "bytes_to_state_dict", "POLICIES",
+__all__ = ["Weights", "encode", "decode", "env_step_index", "state_dict_to_bytes", "bytes_to_state_dict", "POLICIES",
            "DecodeError"]

@@ -7,6 +7,7 @@ sim_bridge:
     dt: 0.01                     # simulated s per tick: the maze's MuJoCo timestep, one physics step per tick
     max_episode_steps: 0         # 0 = the env's own limit (2000 for the mazes)
     seed: 0                      # seed of the first reset (-1 = unseeded)
+    episode_seeds: first         # first | derived (every episode seeded as the trainer's runner: training graph)
     action_timeout: 1.0          # lockstep: s to wait for an action before applying zeros
     free_run_rate: 100.0         # free_run: ticks per wall second (100 = real time at dt 0.01)
     step_gate: false             # clock gate through the step_permit topic (the trainer's, later)

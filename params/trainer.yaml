@@ -2,12 +2,16 @@
 # `python -m skill_critic_ros.train_main`. Schema with descriptions and ranges:
 # skill_critic_ros/core/algo.py (TRAINER_SCHEMA); `python -m skill_critic_ros.train_main --help`.
 #
-# Scale. The paper trains for millions of env steps (1M of them HL warm-up on the mazes). Here one SAC
-# gradient step (256x256 critics, batch 256) costs ~7-10 ms of one CPU core and the whole demo pipeline
-# gets ~10 minutes, so the schedule keeps the paper's STRUCTURE (warm-up, then joint training; the
-# reference's ~1 HL and ~1 LL gradient step per H env steps) and shrinks its LENGTH: with 0.1 LL and
-# 0.1 HL updates per env step, collection + updates run at ~400 env steps/s, i.e. ~100k env steps
-# (50 maze episodes) in 4-5 minutes. The task overlays (params/tasks/*.yaml) set the lengths per task.
+# Scale. The paper trains for millions of env steps (1M of them HL warm-up on the mazes); here one
+# gradient update (256x256 critics, batch 256, one core) costs 7-14 ms and the whole demo pipeline gets
+# ~10 minutes. So the schedule keeps the paper's STRUCTURE -- HL warm-up with the LL frozen at the
+# decoder mean, then joint training; the reference code's ~1 HL and ~1 LL gradient step per H = 10 env
+# steps -- and shrinks its LENGTH. Measured on this 2-core machine (benchmarks/bench_updates.py,
+# diagonal_maze, skill_critic): ~3000 env steps/s collecting, ~300 env steps/s with this schedule, so
+# 100k env steps (50 maze episodes of 2000 steps) take ~5.5 minutes. That is a few % of the paper's
+# budget: a 60k-step skill_critic run on diagonal_maze (candidate Stage 1 prior) had not reached the
+# goal yet, as expected from the paper's curves (millions of steps). Raise total_steps and
+# hl_warmup_steps for real experiments (paper: 1M warm-up).
 trainer:
   ros__parameters:
     task: diagonal_maze

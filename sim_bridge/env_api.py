@@ -85,6 +85,15 @@ class EnvSpec:
         )
 
 
+def episode_seed(base_seed: int, episode: int) -> int:
+    """Reset seed of training episode ``episode`` of a run seeded with ``base_seed``.
+
+    The single derivation shared by the in-process runner and sim_bridge (``episode_seeds: derived``), so
+    both meet the same episodes; distinct for every (seed, episode) with episode < 1_000_003.
+    """
+    return int(base_seed) * 1_000_003 + int(episode)
+
+
 @runtime_checkable
 class Env(Protocol):
     spec: EnvSpec

@@ -33,7 +33,7 @@ from msgs_py import qos, topics
 from msgs_py import reset as reset_msg
 from msgs_py import state as state_msg
 from msgs_py import step_permit as permit_msg
-from sim_bridge.env_api import Env
+from sim_bridge.env_api import Env, episode_seed
 from sim_bridge.stepping import APPLIED, DUPLICATE, MISMATCHED, STALE, EpisodeRunner, FreeRun, Lockstep, TickRecord
 from skill_critic_ros.config import Param, ParamError
 from skill_critic_ros.nodes.common import DropCounter, ParamNode, format_help, log_startup, run_node
@@ -48,7 +48,10 @@ SCHEMA: tuple[Param, ...] = (
     Param("dt", float, "simulated seconds per tick (/clock = tick * dt); must equal the env's dt if it has one",
           1e-6, 10.0),
     Param("max_episode_steps", int, "time limit per episode (truncation); 0 = the env's own limit", 0, 10**9),
-    Param("seed", int, "seed of the first reset; -1 = unseeded", -1, 2**53),
+    Param("seed", int, "seed of the first reset; -1 = unseeded (episode_seeds: derived: the base seed)", -1, 2**53),
+    Param("episode_seeds", str, "first: only the first reset uses 'seed', later ones continue the env's "
+          "random stream; derived: every reset without an explicit seed uses episode_seed(seed, episode), "
+          "as the in-process trainer does", choices=("first", "derived")),
     Param("action_timeout", float, "lockstep: seconds to wait for an action before applying zeros", 0.01, 3600.0),
     Param("free_run_rate", float, "free_run: ticks per wall-clock second", 0.1, 100000.0),
     Param("step_gate", bool, "clock gate: publish no tick above the latest step_permit (off: run freely)"),
@@ -76,9 +79,12 @@ class SimBridge(ParamNode):
         self._dt_ns = clock_msg.dt_to_ns(p["dt"])
         self._lockstep = p["mode"] == LOCKSTEP
         seed = None if p["seed"] < 0 else p["seed"]
+        if p["episode_seeds"] == "derived" and seed is None:
+            raise ParamError(f"parameter '{NODE_NAME}.seed' = -1: episode_seeds: derived needs a base seed >= 0")
+        seeds = (lambda e: episode_seed(seed, e)) if p["episode_seeds"] == "derived" else None
         runner = EpisodeRunner(self.env)
-        self.schedule = (Lockstep(runner, p["action_timeout"], seed, p["step_gate"]) if self._lockstep
-                         else FreeRun(runner, seed, p["step_gate"]))
+        self.schedule = (Lockstep(runner, p["action_timeout"], seed, p["step_gate"], seeds) if self._lockstep
+                         else FreeRun(runner, seed, p["step_gate"], seeds))
         self.drops = DropCounter(self.get_logger())
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)  # never sim time: this node makes it
         self._started = False

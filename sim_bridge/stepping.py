@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -76,15 +77,23 @@ APPLIED, STALE, MISMATCHED, DUPLICATE = "applied", "stale", "mismatched", "dupli
 
 
 class _Schedule:
-    """Shared parts of both schedules: the runner, pending reset, clock gate, counters."""
+    """Shared parts of both schedules: the runner, pending reset, clock gate, counters.
+
+    ``episode_seeds`` (optional): episode index -> reset seed, used for every reset that has no explicit
+    seed (the first one included), so each episode is reproducible on its own (sim_bridge
+    ``episode_seeds: derived``); without it only the first reset uses ``initial_seed`` and later ones
+    continue the env's random stream.
+    """
 
     COUNTERS: tuple[str, ...] = ("episodes", "reset_requests")
 
-    def __init__(self, runner: EpisodeRunner, initial_seed: int | None, gate: bool) -> None:
+    def __init__(self, runner: EpisodeRunner, initial_seed: int | None, gate: bool,
+                 episode_seeds: Callable[[int], int] | None = None) -> None:
         self.runner = runner
         self.gate = gate
         self.permit = -1  # highest tick that may be published (gate only)
         self._initial_seed = initial_seed
+        self._episode_seeds = episode_seeds
         self._reset_seed: int | None = None
         self._reset_pending = False
         self.counts: Counter[str] = Counter({k: 0 for k in self.COUNTERS})  # all reported from the start
@@ -112,6 +121,9 @@ class _Schedule:
             seed = None  # natural episode end: the env's random stream continues
         else:
             return None
+        explicit = self._reset_pending and self._reset_seed is not None  # a reset request naming its seed
+        if self._episode_seeds is not None and not explicit:
+            seed = self._episode_seeds(0 if cur is None else cur.episode + 1)
         self._reset_pending = False
         self.counts["episodes"] += 1
         return self.runner.reset(seed)
@@ -128,8 +140,8 @@ class Lockstep(_Schedule):
     COUNTERS = _Schedule.COUNTERS + ("actions_applied", "action_timeouts")
 
     def __init__(self, runner: EpisodeRunner, action_timeout: float, initial_seed: int | None = None,
-                 gate: bool = False) -> None:
-        super().__init__(runner, initial_seed, gate)
+                 gate: bool = False, episode_seeds: Callable[[int], int] | None = None) -> None:
+        super().__init__(runner, initial_seed, gate, episode_seeds)
         if not action_timeout > 0:
             raise ValueError(f"action_timeout must be > 0, got {action_timeout}")
         self.action_timeout = float(action_timeout)
@@ -186,8 +198,9 @@ class FreeRun(_Schedule):
 
     COUNTERS = _Schedule.COUNTERS + ("actions_applied", "safe_actions", "gate_waits")
 
-    def __init__(self, runner: EpisodeRunner, initial_seed: int | None = None, gate: bool = False) -> None:
-        super().__init__(runner, initial_seed, gate)
+    def __init__(self, runner: EpisodeRunner, initial_seed: int | None = None, gate: bool = False,
+                 episode_seeds: Callable[[int], int] | None = None) -> None:
+        super().__init__(runner, initial_seed, gate, episode_seeds)
         self._held = runner.safe_action
         self._held_tick = -1
 

@@ -96,7 +96,7 @@ def tiny_cfg(algo: str = "skill_critic", **overrides) -> AlgoConfig:
         tensorboard=False,
     )
     kw.update(overrides)
-    return AlgoConfig(**kw)
+    return AlgoConfig.resolve(overrides=kw)  # params/trainer.yaml defaults for everything else
 
 
 def random_ll_batch(B: int, spec: EnvSpec, nz: int, H: int, seed: int = 0) -> dict[str, torch.Tensor]:

@@ -225,12 +225,26 @@ def _weights_msg(label="layout=skill_critic_ros.weights/1 policy=ll version=3", 
     (_weights_msg(label="layout=skill_critic_ros.weights/1 policy=ll version=-3"), r"weights\.version"),
     (_weights_msg(label="layout=skill_critic_ros.weights/1 policy=ll"), "expected keys"),
     (_weights_msg(label="layout=skill_critic_ros.weights/1 policy=ll version=3 version=4"), "malformed token"),
+    (_weights_msg(label="layout=skill_critic_ros.weights/1 policy=ll version=3 valid_until=x"), r"weights\.valid_until"),
+    (_weights_msg(label="layout=skill_critic_ros.weights/1 policy=ll version=3 until=4"), "expected keys"),
     (_weights_msg(size=4), r"weights\.layout\.dim\[0\]\.size"),
     (_weights_msg(data=b""), r"weights\.layout\.dim\[0\]\.size"),
 ])
 def test_weights_malformed(msg, field):
     with pytest.raises(DecodeError, match=field):
         weights.decode(wire(msg))
+
+
+def test_weights_validity_range():
+    """valid_until (env-step index n = tick - episode) is optional and round-trips exactly."""
+    w = weights.decode(wire(weights.encode("ll", 7, b"abc", valid_until=2**53)))
+    assert (w.version, w.valid_until) == (7, 2**53)
+    assert w.covers(2**53 - 1) and not w.covers(2**53)
+    w = weights.decode(wire(weights.encode("hl", 7, b"abc")))
+    assert w.valid_until is None and w.covers(10**15)
+    assert weights.env_step_index(tick=2005, episode=2) == 2003
+    with pytest.raises(ValueError, match=r"weights\.valid_until"):
+        weights.encode("hl", 1, b"abc", valid_until=-1)
 
 
 def test_weights_policy_mismatch_and_unsafe_payload():

@@ -65,6 +65,8 @@ def test_policies_start_exactly_at_their_priors():
         torch.testing.assert_close(mu, pmu, rtol=0, atol=1e-6)
         torch.testing.assert_close(ls, pls, rtol=0, atol=1e-6)
         assert diag_gaussian_kl(mu, ls, pmu, pls).abs().max() < 1e-6
+        u = torch.randn(64, NZ) * 3
+        assert torch.equal(learner.agent.hl.squash(u), sm.squash_z(u))  # same skill space as the decoder's
     # the policies read the position (all observations), the priors did not
     assert learner.agent.ll.net.num_features == spec.obs_dim > sm.decoder.num_features
     assert learner.agent.hl.net.num_features == spec.obs_dim > sm.prior.num_features

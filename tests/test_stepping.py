@@ -97,3 +97,23 @@ def test_free_run_holds_latest_action():
 def test_lockstep_rejects_non_positive_timeout(bad):
     with pytest.raises(ValueError):
         lockstep(timeout=bad)
+
+
+def test_derived_episode_seeds_seed_every_reset_without_an_explicit_seed():
+    """episode_seeds: every natural or unseeded reset uses seeds(episode); an explicit seed still wins."""
+    from sim_bridge.env_api import episode_seed
+
+    seeds = lambda e: episode_seed(2, e)  # noqa: E731
+    ls = Lockstep(EpisodeRunner(LineEnv(max_episode_steps=2)), 1.0, initial_seed=99, episode_seeds=seeds)
+    records = ls.advance(0.0)
+    for _ in range(2):
+        ls.offer_action(records[-1].tick, records[-1].episode, A)
+        records += ls.advance(0.0)
+    assert [(r.episode, r.step, r.seed) for r in records] == [(0, 0, 2_000_006), (0, 1, 2_000_006),
+                                                              (0, 2, 2_000_006), (1, 0, 2_000_007)]
+    ls.request_reset(None)  # unseeded request: the derived seed of the next episode
+    (r,) = ls.advance(0.0)
+    assert (r.episode, r.seed) == (2, 2_000_008)
+    ls.request_reset(5)  # explicit seed
+    (r,) = ls.advance(0.0)
+    assert (r.episode, r.seed, r.obs[0]) == (3, 5, 5.0)

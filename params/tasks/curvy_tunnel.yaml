@@ -6,11 +6,11 @@
 
 trainer:
   ros__parameters:
-    # The tunnel needs path planning from the HL and is where the 'independent' Q^a ablation fails
-    # (compare with --set qa_target=independent).
-    total_steps: 150000
-    hl_warmup_steps: 50000
+    # The paper reports that the 'independent' Q^a ablation never finds the goal here
+    # (compare with --set qa_target=independent); lengths as for diagonal_maze.
+    total_steps: 100000
+    hl_warmup_steps: 30000
     delta_a: 80.0
     delta_z: 1.0
-    eval_interval: 25000
-    checkpoint_interval: 25000
+    eval_interval: 20000
+    checkpoint_interval: 20000

@@ -6,10 +6,11 @@
 
 trainer:
   ros__parameters:
-    # 75 episodes of 2000 steps; the HL warm-up covers the first 25 (paper: 1M of several million).
-    total_steps: 150000
-    hl_warmup_steps: 50000
+    # 50 episodes of 2000 steps (~5.5 min here); the HL warm-up covers the first 15 (paper: 1M of
+    # several million env steps -- see params/trainer.yaml on scale).
+    total_steps: 100000
+    hl_warmup_steps: 30000
     delta_a: 80.0                 # reference maze values
     delta_z: 1.0
-    eval_interval: 25000
-    checkpoint_interval: 25000
+    eval_interval: 20000
+    checkpoint_interval: 20000

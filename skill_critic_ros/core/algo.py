@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
@@ -105,52 +105,55 @@ TRAINER_SCHEMA: tuple[Param, ...] = (
 
 @dataclass
 class AlgoConfig:
-    """Typed view of the trainer parameters (names, ranges and meaning: TRAINER_SCHEMA)."""
+    """Typed view of the trainer parameters (names, ranges and meaning: TRAINER_SCHEMA).
 
-    task: str = "diagonal_maze"
-    algo: str = "skill_critic"
-    seed: int = 0
-    skill_checkpoint: str = "runs/pretrain/skills.pt"
-    dataset: str = "data/demos.h5"
-    max_episode_steps: int = 0
-    total_steps: int = 100_000
-    hl_warmup_steps: int = 20_000
-    learning_starts: int = 2_000
-    hl_updates_per_skill: float = 1.0
-    ll_updates_per_step: float = 0.1
-    batch_size_hl: int = 256
-    batch_size_ll: int = 256
-    replay_size_hl: int = 100_000
-    replay_size_ll: int = 500_000
-    lr_actor: float = 3e-4
-    lr_critic: float = 3e-4
-    lr_alpha: float = 3e-4
-    gamma: float = 0.99
-    gamma_z: float = 0.99
-    tau: float = 5e-3
-    critic_hidden: list = field(default_factory=lambda: [256, 256])
-    actor_hidden: list = field(default_factory=lambda: [256, 256])
-    alpha_z_init: float = 1.0
-    alpha_a_init: float = 1.0
-    delta_z: float = 1.0
-    delta_a: float = 80.0
-    log_sigma_a: float = -3.0
-    qa_target: str = "skill_critic"
-    ll_prior: str = "action_prior"
-    arrival_regulariser: str = "hl"
-    target_entropy_per_dim: float = -1.0
-    reskill_residual_weight: float = 0.2
-    bc_steps: int = 2000
-    run_dir: str = "runs/{task}/{algo}_s{seed}"
-    resume: bool = False
-    eval_interval: int = 10_000
-    eval_episodes: int = 2
-    checkpoint_interval: int = 10_000
-    checkpoint_replay: bool = True
-    log_interval: int = 1000
-    progress_interval_s: float = 10.0
-    tensorboard: bool = True
-    num_threads: int = 1
+    No defaults here: params/trainer.yaml is the single source of defaults (``AlgoConfig.resolve``).
+    """
+
+    task: str
+    algo: str
+    seed: int
+    skill_checkpoint: str
+    dataset: str
+    max_episode_steps: int
+    total_steps: int
+    hl_warmup_steps: int
+    learning_starts: int
+    hl_updates_per_skill: float
+    ll_updates_per_step: float
+    batch_size_hl: int
+    batch_size_ll: int
+    replay_size_hl: int
+    replay_size_ll: int
+    lr_actor: float
+    lr_critic: float
+    lr_alpha: float
+    gamma: float
+    gamma_z: float
+    tau: float
+    critic_hidden: list
+    actor_hidden: list
+    alpha_z_init: float
+    alpha_a_init: float
+    delta_z: float
+    delta_a: float
+    log_sigma_a: float
+    qa_target: str
+    ll_prior: str
+    arrival_regulariser: str
+    target_entropy_per_dim: float
+    reskill_residual_weight: float
+    bc_steps: int
+    run_dir: str
+    resume: bool
+    eval_interval: int
+    eval_episodes: int
+    checkpoint_interval: int
+    checkpoint_replay: bool
+    log_interval: int
+    progress_interval_s: float
+    tensorboard: bool
+    num_threads: int
 
     def __post_init__(self) -> None:
         for name in ("critic_hidden", "actor_hidden"):
