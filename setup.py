@@ -18,9 +18,14 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 EXECUTABLES = {
     "collect_demos": "sim_bridge.demos:main",
     "gym_bridge": "sim_bridge.gym_node:main",
+    "ll_policy": "skill_critic_ros.nodes.ll_policy:main",
     "pretrain": "skill_critic_ros.pretrain_main:main",
     "sim_bridge": "sim_bridge.node:main",
+    "skill_critic_bringup": "skill_critic_ros.bringup:main",
+    "skill_critic_demo": "skill_critic_ros.demo:main",
+    "skill_selector": "skill_critic_ros.nodes.skill_selector:main",
     "train": "skill_critic_ros.train_main:main",
+    "trainer": "skill_critic_ros.nodes.trainer:main",
 }
 
 

@@ -7,6 +7,7 @@ gym_bridge:
     dt: 0.0                      # 0 = the env's own step time (Pendulum-v1: 0.05 s)
     max_episode_steps: 0         # 0 = the env's registered time limit (Pendulum-v1: 200)
     seed: 0                      # seed of the first reset (-1 = unseeded)
+    episode_seeds: first         # first | derived (every episode seeded as the trainer's runner: training graph)
     action_timeout: 1.0          # s to wait for an action before applying zeros
     step_gate: false             # clock gate through the step_permit topic (the trainer's)
     wait_for_subscribers: 1      # subscribers on 'state' needed before tick 0

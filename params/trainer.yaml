@@ -27,6 +27,8 @@ trainer:
     learning_starts: 5000             # 2.5 maze episodes of random skills before the first update
     hl_updates_per_skill: 1.0         # reference: one HL step per skill (H env steps)
     ll_updates_per_step: 0.1          # reference: one LL step per H env steps
+    policy_sync_interval: 100         # acting policies take the learner's weights every 100 env steps (a lag
+                                      # of ~10 updates per level; lets the node graph ship weights rarely)
     batch_size_hl: 256
     batch_size_ll: 256
     replay_size_hl: 100000            # paper/reference sizes
@@ -66,3 +68,4 @@ trainer:
     progress_interval_s: 10.0
     tensorboard: true
     num_threads: 1                    # one core for the learner (the machine has 2; env and nodes use the other)
+    join_timeout: 2.0                 # trainer node only: wait for a tick's state/skill/action this long

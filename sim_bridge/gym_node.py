@@ -47,6 +47,7 @@ from msgs_py import qos, topics
 from msgs_py import reset as reset_msg
 from msgs_py import state as state_msg
 from msgs_py import step_permit as permit_msg
+from sim_bridge.env_api import episode_seed
 from skill_critic_ros.config import Param, ParamError
 from skill_critic_ros.nodes.common import DropCounter, ParamNode, format_help, log_startup, run_node
 
@@ -57,7 +58,10 @@ SCHEMA: tuple[Param, ...] = (
     Param("make_kwargs", str, "JSON object of extra keyword arguments for gymnasium.make, e.g. {\"g\": 9.81}"),
     Param("dt", float, "simulated seconds per tick (/clock = tick * dt); 0 = the env's own step time", 0.0, 10.0),
     Param("max_episode_steps", int, "time limit per episode (truncation); 0 = the env's registered limit", 0, 10**9),
-    Param("seed", int, "seed of the first reset; -1 = unseeded", -1, 2**53),
+    Param("seed", int, "seed of the first reset; -1 = unseeded (episode_seeds: derived: the base seed)", -1, 2**53),
+    Param("episode_seeds", str, "first: only the first reset uses 'seed', later ones continue the env's random "
+          "stream; derived: every reset without an explicit seed uses episode_seed(seed, episode), as the "
+          "trainer's runner does", choices=("first", "derived")),
     Param("action_timeout", float, "seconds to wait for the action of a tick before applying zeros", 0.01, 3600.0),
     Param("step_gate", bool, "clock gate: publish no tick above the latest step_permit"),
     Param("wait_for_subscribers", int, "number of subscribers on 'state' before tick 0 is published", 0, 1000),
@@ -96,10 +100,13 @@ class LockstepServer:
     """The lockstep protocol of docs/TOPICS.md over one env (ROS-free; the node feeds it events).
 
     ``advance(now)`` returns the states that may be published now, in order; call it after every event
-    (action, reset request, permit, watchdog timer).
+    (action, reset request, permit, watchdog timer). ``episode_seeds`` (optional): episode index -> seed of
+    every reset without an explicit seed (the first included); without it only the first reset uses
+    ``initial_seed`` and later ones continue the env's random stream.
     """
 
-    def __init__(self, env, action_timeout: float, initial_seed: int | None, gate: bool) -> None:
+    def __init__(self, env, action_timeout: float, initial_seed: int | None, gate: bool,
+                 episode_seeds: Callable[[int], int] | None = None) -> None:
         self.env = env
         self.action_timeout = float(action_timeout)
         self.gate = gate
@@ -107,6 +114,7 @@ class LockstepServer:
         self.last: Tick | None = None       # the last published state
         self.safe_action = np.clip(np.zeros(env.spec.act_dim, np.float32), env.spec.act_low, env.spec.act_high)
         self._initial_seed = initial_seed
+        self._episode_seeds = episode_seeds
         self._episode = -1
         self._episode_seed: int | None = None
         self._action: np.ndarray | None = None
@@ -150,12 +158,12 @@ class LockstepServer:
     def _next_state(self, now: float) -> Tick | None:
         """The state that follows the last one, if it is due (else None)."""
         cur = self.last
-        if cur is None:  # first state: a reset before tick 0 seeds it
-            return self._reset_env(self._reset[0] if self._reset else self._initial_seed)
-        if self._reset is not None:  # external reset: the episode is abandoned
+        if self._reset is not None:  # external reset (before tick 0 it seeds the first episode)
             return self._reset_env(self._reset[0])
-        if cur.done:  # natural end: unseeded reset, the env's random stream continues
-            return self._reset_env(None)
+        if cur is None or cur.done:  # first episode, or the natural end of one
+            if self._episode_seeds is not None:
+                return self._reset_env(self._episode_seeds(self._episode + 1))
+            return self._reset_env(self._initial_seed if cur is None else None)  # None: the stream continues
         if self._action is not None:
             action = self._action
             self.counts["actions_applied"] += 1
@@ -210,8 +218,11 @@ class GymBridge(ParamNode):
         self.spec = self.env.spec
         self._labels = list(self.spec.obs_labels)
         self._dt_ns = clock_msg.dt_to_ns(self.env.dt)
-        self.server = LockstepServer(self.env, p["action_timeout"], None if p["seed"] < 0 else p["seed"],
-                                     p["step_gate"])
+        seed = None if p["seed"] < 0 else p["seed"]
+        if p["episode_seeds"] == "derived" and seed is None:
+            raise ParamError(f"parameter '{NODE_NAME}.seed' = -1: episode_seeds: derived needs a base seed >= 0")
+        seeds = (lambda e: episode_seed(seed, e)) if p["episode_seeds"] == "derived" else None
+        self.server = LockstepServer(self.env, p["action_timeout"], seed, p["step_gate"], seeds)
         self.drops = DropCounter(self.get_logger())
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._started = False

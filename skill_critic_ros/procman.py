@@ -1,7 +1,10 @@
 """Start several executables as separate processes, prefix their logs, stop them all cleanly (ROS-free).
 
-PyPI has no ``ros2 launch``; this is the pip-only equivalent used by the bring-up command and the tests.
-Each child runs in its own process group; stopping sends SIGINT, waits, then SIGKILL after a deadline.
+PyPI has no ``ros2 launch``; this is the pip-only equivalent used by the bring-up command
+(skill_critic_ros.bringup), the demo, the benchmarks and the graph tests. Each child runs in its own
+process group (so a terminal ^C reaches only the parent, which forwards it); stopping sends SIGINT,
+waits, then SIGKILL after a deadline. Output lines are prefixed with the child's name, kept (the last
+``keep_lines``) and optionally written to a per-child log file.
 """
 from __future__ import annotations
 
@@ -21,6 +24,7 @@ class ProcSpec:
     argv: list[str]
     env: dict[str, str] | None = None
     required: bool = True  # if it exits, stop everything
+    log_path: str | os.PathLike | None = None  # also write the child's output (unprefixed) to this file
 
 
 @dataclass
@@ -28,7 +32,9 @@ class Managed:
     spec: ProcSpec
     popen: subprocess.Popen
     thread: threading.Thread
-    lines: list[str] = field(default_factory=list)
+    lines: list[str] = field(default_factory=list)  # the last keep_lines lines
+    total: int = 0  # lines ever read (also across restarts): positions for wait_for_line(after=...)
+    log: TextIO | None = None
 
 
 class ProcessGroup:
@@ -47,6 +53,9 @@ class ProcessGroup:
         self._width = 0  # longest name so far, for aligned prefixes
 
     def start(self, spec: ProcSpec) -> Managed:
+        old = self.procs.get(spec.name)
+        if old is not None and old.popen.poll() is None:
+            raise RuntimeError(f"process '{spec.name}' is still running")
         env = dict(os.environ)
         env.setdefault("PYTHONUNBUFFERED", "1")
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -63,45 +72,84 @@ class ProcessGroup:
             bufsize=1,
         )
         self._width = max(self._width, len(spec.name))
-        m = Managed(spec, popen, threading.Thread(target=self._pump, args=(spec.name,), daemon=True))
+        log = None
+        if spec.log_path is not None:
+            os.makedirs(os.path.dirname(os.path.abspath(spec.log_path)), exist_ok=True)
+            log = open(spec.log_path, "a", buffering=1)
+        m = Managed(spec, popen, threading.Thread(target=self._pump, args=(spec.name, popen), daemon=True), log=log)
+        if old is not None:  # a restart keeps the earlier output (tests read the whole history)
+            old.thread.join(timeout=2)
+            m.lines, m.total = old.lines, old.total
         self.procs[spec.name] = m
         m.thread.start()
         return m
 
-    def _pump(self, name: str) -> None:
-        m = self.procs[name]
-        assert m.popen.stdout is not None
-        for line in m.popen.stdout:
+    def restart(self, name: str) -> Managed:
+        """Start ``name`` again with its spec (after it exited or was stopped)."""
+        return self.start(self.procs[name].spec)
+
+    def _pump(self, name: str, popen: subprocess.Popen) -> None:
+        with self._lock:
+            m = self.procs[name]
+        assert popen.stdout is not None
+        for line in popen.stdout:
             line = line.rstrip("\n")
             with self._lock:
                 m.lines.append(line)
+                m.total += 1
                 if len(m.lines) > self.keep_lines:
                     del m.lines[: len(m.lines) - self.keep_lines]
                 if self.out is not None:
                     self.out.write(f"[{name:<{self._width}}] {line}\n")
                     self.out.flush()
+                if m.log is not None:
+                    m.log.write(line + "\n")
             if self.on_line is not None:
                 self.on_line(name, line)
+        with self._lock:
+            if m.log is not None:
+                m.log.close()
+                m.log = None
 
     def output(self, name: str) -> str:
         with self._lock:
             return "\n".join(self.procs[name].lines)
 
-    def wait_for_line(self, name: str, predicate: Callable[[str], bool], timeout: float) -> str | None:
-        """First output line of ``name`` satisfying ``predicate`` within ``timeout`` s, else None."""
+    def line_count(self, name: str) -> int:
+        """Lines ``name`` has printed so far (pass as ``after`` to wait only for newer lines)."""
+        with self._lock:
+            return self.procs[name].total
+
+    def wait_for_line(self, name: str, predicate: Callable[[str], bool], timeout: float,
+                      after: int = 0) -> str | None:
+        """First output line of ``name`` after its first ``after`` lines that satisfies ``predicate``,
+        within ``timeout`` s; None on timeout or if the process exited without printing one."""
         deadline = time.monotonic() + timeout
-        seen = 0
-        while time.monotonic() < deadline:
+        seen = after
+        while True:
             with self._lock:
-                lines = self.procs[name].lines[seen:]
-                seen += len(lines)
-            for line in lines:
+                m = self.procs[name]
+                first = m.total - len(m.lines)  # absolute index of m.lines[0]
+                new = m.lines[max(0, seen - first):]
+                seen = m.total
+                exited = m.popen.poll() is not None and not m.thread.is_alive()
+            for line in new:
                 if predicate(line):
                     return line
-            if self.procs[name].popen.poll() is not None and not lines:
+            if exited or time.monotonic() >= deadline:
                 return None
             time.sleep(0.02)
-        return None
+
+    def running(self, name: str) -> bool:
+        return self.procs[name].popen.poll() is None
+
+    def kill(self, name: str) -> int:
+        """SIGKILL the child's process group at once (fault tests: a crash, no clean shutdown)."""
+        m = self.procs[name]
+        _signal_group(m.popen.pid, signal.SIGKILL)
+        m.popen.wait(10)
+        m.thread.join(timeout=2)
+        return m.popen.returncode
 
     def poll(self) -> dict[str, int | None]:
         return {n: m.popen.poll() for n, m in self.procs.items()}

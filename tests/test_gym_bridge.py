@@ -254,3 +254,70 @@ def test_gym_env_maps_actions_and_reports_one_episode_end():
     assert ends == [(False, False), (False, False), (False, True)]
     unbounded = GymEnv("MountainCarContinuous-v0", obs_bound=3.0)
     assert np.isfinite(unbounded.spec.obs_low).all() and unbounded.spec.agent_centric == unbounded.spec.obs_labels
+
+
+# --------------------------------------------------------------------- the unchanged graph on it ---
+def test_unchanged_policy_and_trainer_nodes_train_on_pendulum(tmp_path):
+    """skill_selector, ll_policy and trainer (as started by skill_critic_bringup) against gym_bridge:
+    every env step becomes a stored transition, updates run, and the trainer's weights reach the
+    policy nodes (their held version is the trainer's last one, whose weights are the checkpoint's)."""
+    import torch
+
+    from graph_helpers import write_tiny_skills
+    from msgs_py import weights as weights_msg
+    from sim_bridge import make_env
+    from skill_critic_ros.core.io import safe_torch_load
+    from std_msgs.msg import UInt8MultiArray
+
+    spec = make_env(f"gym:{ENV_ID}").spec
+    skills = write_tiny_skills(tmp_path / "pendulum_skills.pt", spec)  # Stage 1 sizes H=4, nz=3, random weights
+    run_dir, total = tmp_path / "run", 600  # 3 Pendulum episodes of 200 steps
+    cmd = [sys.executable, "-m", "skill_critic_ros.bringup", "train", "--task", f"gym:{ENV_ID}",
+           "--log-dir", str(tmp_path / "logs")]
+    for p in (f"skill_checkpoint:={skills}", f"run_dir:={run_dir}", f"total_steps:={total}", "learning_starts:=100",
+              "hl_warmup_steps:=300", "batch_size_hl:=16", "batch_size_ll:=16", "critic_hidden:=[32, 32]",
+              "eval_interval:=0", "eval_episodes:=1", "checkpoint_interval:=0", "tensorboard:=false"):
+        cmd += ["-p", p]
+    child = Child(cmd, tmp_path / "bringup.log")
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("weights_watch", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    got: list = []
+    node.create_subscription(UInt8MultiArray, topics.policy_weights("ll"),
+                             lambda m: got.append(weights_msg.decode(m, "ll")), qos.POLICY_WEIGHTS)
+    try:
+        spin_until(ex, lambda: child.proc.poll() is not None, 120, "the bring-up to finish")
+    finally:
+        ex.shutdown(timeout_sec=0.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        rc = child.stop()
+    log = child.log
+    assert rc == 0 and "the trainer finished" in log, log[-5000:]
+
+    def final(name: str) -> dict[str, float]:
+        line = next(ln for ln in reversed(log.splitlines()) if f"[{name}.exit]: shutting down:" in ln)
+        pairs = (kv.split("=") for kv in line.split("shutting down: ", 1)[1].split(", "))
+        return {k: float(v) for k, v in pairs}
+
+    trainer, sim, ll, sel = final("trainer"), final("gym_bridge"), final("ll_policy"), final("skill_selector")
+    assert trainer["train/env_steps"] == total and trainer["train/transitions/ll"] == total
+    assert trainer["train/transitions/hl"] == total // 4 and trainer["train/updates"] > 0
+    assert trainer["train/foreign_episode_seeds"] == 0 and trainer["train/env_spec_mismatch"] == 0
+    assert sim["sim/actions_applied"] == total and sim["sim/action_timeouts"] == 0 and sim["sim/episodes"] == 3
+    assert ll["ll_policy/actions_published"] == total and sel["skill_selector/skills_published"] == total // 4
+    # weights flowed: both policy nodes hold the trainer's last version, and that version is the checkpoint's
+    assert ll["ll_policy/weights_version"] == sel["skill_selector/weights_version"] == trainer["train/weights_version"]
+    assert trainer["train/weights_version"] >= total // 100  # a sync every policy_sync_interval = 100 steps
+    ckpt = safe_torch_load(run_dir / "checkpoint.pt")
+    assert ckpt["learner"]["replay_ll"]["size"] == total
+    last = max(got, key=lambda w: w.version)
+    assert last.version == trainer["train/weights_version"]
+    sent = weights_msg.bytes_to_state_dict(last.payload)
+    saved = ckpt["learner"]["agent"]["ll"]
+    assert set(sent) == set(saved) and all(torch.equal(sent[k], saved[k]) for k in sent)
+    first = min(got, key=lambda w: w.version)
+    initial = weights_msg.bytes_to_state_dict(first.payload)
+    assert first.version < last.version and not all(torch.equal(initial[k], sent[k]) for k in sent)  # learned

@@ -240,3 +240,12 @@ def test_agent_rejects_malformed_inputs_with_clear_errors():
     frozen = obs.copy()
     frozen.flags.writeable = False  # e.g. an array viewing a ROS message buffer
     assert agent.act(frozen, z, 0).shape == (2,)
+
+
+def test_policy_sync_points_are_the_interval_and_the_end_of_warmup():
+    spec = toy_spec()
+    learner = Learner(tiny_cfg("skill_critic", policy_sync_interval=50, hl_warmup_steps=120), spec,
+                      tiny_skill_model(spec, H=H, nz=NZ))
+    assert [learner.next_policy_sync(n) for n in (0, 49, 50, 99, 100, 119, 120, 149)] == [50, 50, 100, 100, 120, 120, 150, 150]
+    flat = Learner(tiny_cfg("sac", policy_sync_interval=50, hl_warmup_steps=120), spec)
+    assert flat.next_policy_sync(100) == 150  # no warm-up for flat SAC

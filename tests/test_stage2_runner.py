@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from skill_critic_ros.core.algo import Agent
 from skill_critic_ros.core.io import CheckpointError, CheckpointMismatchError, safe_torch_load
 from skill_critic_ros.core.runner import run_training
 from skill_critic_ros.core.skills import save_skill_checkpoint
@@ -134,8 +135,6 @@ def test_bc_sac_clones_the_demonstrations_file_before_sac(tmp_path):
     write_dataset(tmp_path / "demos.h5", episodes, meta)
     cfg = tiny_cfg("bc_sac", total_steps=20, learning_starts=1000, bc_steps=400, lr_actor=3e-3,
                    dataset=str(tmp_path / "demos.h5"), run_dir=str(tmp_path / "run"))
-    from skill_critic_ros.core.algo import Agent
-
     untrained = Agent.build(cfg, ToyPointEnv().spec)
     learner = _run(cfg, None)["learner"]
     assert learner.bc_done
@@ -150,3 +149,16 @@ def test_bc_sac_clones_the_demonstrations_file_before_sac(tmp_path):
     write_dataset(tmp_path / "other.h5", episodes, meta)
     with pytest.raises(CheckpointMismatchError, match="demonstrations"):
         _run(dataclasses.replace(cfg, dataset=str(tmp_path / "other.h5"), run_dir=str(tmp_path / "run2")), None)
+
+
+def test_acting_policies_change_only_at_sync_points(tmp_path):
+    sm = tiny_skill_model(ToyPointEnv().spec, H=H)
+    common = dict(policy_sync_interval=50, hl_warmup_steps=1000, learning_starts=8, eval_interval=0,
+                  eval_episodes=0)
+    initial = Agent.build(tiny_cfg("skill_critic", **common), ToyPointEnv().spec, sm).hl_state_dict()
+    for steps, synced in ((49, False), (50, True)):
+        cfg = tiny_cfg("skill_critic", total_steps=steps, run_dir=str(tmp_path / str(steps)), **common)
+        learned = _run(cfg, sm)["learner"].agent.hl_state_dict()
+        acting = safe_torch_load(tmp_path / str(steps) / "checkpoint.pt")["acting_agent"]["hl"]
+        assert not all(torch.equal(learned[k], initial[k]) for k in initial)  # the HL has trained
+        _assert_same(acting, learned if synced else initial)

@@ -64,6 +64,7 @@ TRAINER_SCHEMA: tuple[Param, ...] = (
     Param("learning_starts", int, "env steps collected before the first gradient update", 0, 10**10),
     Param("hl_updates_per_skill", float, "HL gradient updates per H env steps", 0.0, 1000.0),
     Param("ll_updates_per_step", float, "LL (or flat SAC) gradient updates per env step", 0.0, 1000.0),
+    Param("policy_sync_interval", int, "env steps between copies of the learner's weights into the acting policies", 1, 10**9),
     Param("batch_size_hl", int, "HL batch size", 1, 65536),
     Param("batch_size_ll", int, "LL / flat SAC batch size", 1, 65536),
     Param("replay_size_hl", int, "HL replay capacity (transitions)", 1, 10**8),
@@ -100,6 +101,7 @@ TRAINER_SCHEMA: tuple[Param, ...] = (
     Param("progress_interval_s", float, "seconds between progress lines (0 = none)", 0.0, 1e6),
     Param("tensorboard", bool, "write TensorBoard event files next to metrics.csv"),
     Param("num_threads", int, "torch CPU threads", 1, 256),
+    Param("join_timeout", float, "trainer node: seconds to wait for the pieces of a tick before dropping it", 0.001, 3600.0),
 )
 
 
@@ -121,6 +123,7 @@ class AlgoConfig:
     learning_starts: int
     hl_updates_per_skill: float
     ll_updates_per_step: float
+    policy_sync_interval: int
     batch_size_hl: int
     batch_size_ll: int
     replay_size_hl: int
@@ -154,6 +157,7 @@ class AlgoConfig:
     progress_interval_s: float
     tensorboard: bool
     num_threads: int
+    join_timeout: float
 
     def __post_init__(self) -> None:
         for name in ("critic_hidden", "actor_hidden"):
@@ -505,6 +509,19 @@ class Learner:
     def in_warmup(self, env_steps: int) -> bool:
         """True during the HL warm-up of skill_critic / reskill (LL frozen at the decoder mean)."""
         return self.cfg.has_warmup and env_steps < self.cfg.hl_warmup_steps
+
+    def next_policy_sync(self, env_steps: int) -> int:
+        """The first env-step count > ``env_steps`` at which the acting policies load the learner's weights.
+
+        Sync points: every ``policy_sync_interval`` env steps, and the end of the HL warm-up (so the LL
+        starts exploring exactly then). Between two sync points the acting weights are fixed -- in the
+        runner and, through ``valid_until`` on the weights topics, in the node graph alike.
+        """
+        cfg = self.cfg
+        nxt = (env_steps // cfg.policy_sync_interval + 1) * cfg.policy_sync_interval
+        if cfg.has_warmup and env_steps < cfg.hl_warmup_steps < nxt:
+            nxt = cfg.hl_warmup_steps
+        return nxt
 
     def updates_due(self, env_steps: int) -> tuple[int, int]:
         """(n_hl, n_ll) gradient updates owed after ``env_steps`` environment steps.

@@ -3,11 +3,12 @@
 ``TwinQ`` holds the n (= 2) Q-networks of clipped double-Q learning (Fujimoto et al. 2018) that every
 SAC in this project uses: Q^z (high level), Q^a (low level), the ReSkill residual critic and flat SAC.
 
-Fusion, measured before choosing (tests/benchmarks on this 2-core AMD EPYC, one thread, batch 256,
-two 256x256 ReLU MLPs on a 22-d input, forward + backward of the twin loss):
-    separate nn.Linear stacks           3.9 ms
-    stacked weights + torch.baddbmm     4.7 ms
-    torch.func.stack_module_state+vmap  5.5 ms
+Fusion, measured before choosing (benchmarks/bench_updates.py prints it; this 2-core AMD EPYC, one
+thread, batch 256, two 256x256 ReLU MLPs on a 22-d input, forward + backward of the twin loss, ms, four
+runs on the shared machine):
+    separate nn.Linear stacks           3.9  4.2  3.6  4.3
+    stacked weights + torch.baddbmm     3.6  4.3  4.5  5.0
+    torch.func.stack_module_state+vmap  4.9  5.3  4.5  5.6
 The update is bound by the 256x256 matrix products, which MKL runs as fast one by one as batched, so
 the networks are evaluated one after the other. What does pay is removing work around them:
 
@@ -17,7 +18,11 @@ the networks are evaluated one after the other. What does pay is removing work a
   away -- a quarter of the policy step's matrix products;
 * one backward pass for critic, policy and temperature losses (``joint_step``), as in the original SAC
   (softlearning), where all three losses are built from the same pre-update parameters;
-* Polyak averaging of all target parameters in one ``torch._foreach_lerp_`` call.
+* Polyak averaging of all target parameters in one ``torch._foreach_lerp_`` call;
+* fused Adam (``adam``) and in-place ReLUs (``use_inplace_activations``): elementwise passes over
+  256x256 activations are memory-bound here (~0.1 ms each).
+torch.compile of the twin critic loss was tried and does not pay here: 3.41 vs 3.44 ms per forward +
+backward after a 28 s compilation.
 """
 from __future__ import annotations
 

@@ -3,11 +3,18 @@
 ``run_training(cfg)`` trains any algorithm end to end from a Stage 1 checkpoint in one command (the
 HL warm-up and the joint fine-tuning are one schedule, NOTES defect 5). The environment loop calls
 exactly the functions the ROS nodes call -- ``Agent.select_skill`` / ``Agent.act`` (skill_selector,
-ll_policy), ``TransitionAssembler.add_tick`` + ``Learner.add`` / ``updates_due`` / ``update`` (trainer)
+ll_policy), ``TransitionAssembler.add_tick`` + ``Learner.add`` / ``updates_due`` / ``update`` /
+``next_policy_sync`` (trainer)
 -- so the in-process and the distributed system learn the same way.
 
+Acting weights: the environment is driven by a separate acting Agent that takes the learner's weights
+only at the sync points of ``Learner.next_policy_sync`` (every ``policy_sync_interval`` env steps and at
+the end of the HL warm-up), exactly like the policy nodes of the ROS graph; evaluation uses the
+learner's newest weights.
+
 Exact resume: the checkpoint holds the learner (networks, optimisers, temperatures, counters, RNG
-states, replay), the assembler's skill in progress and the episode in progress (its reset seed and the
+states, replay), the acting Agent (its weights and sampling RNGs), the assembler's skill in progress and
+the episode in progress (its reset seed and the
 actions taken so far). On resume the episode is re-simulated from its seed and actions -- environments
 are deterministic given both -- and the re-simulated observation must equal the saved one bit for bit.
 Training N steps in one go or N/2 + resume + N/2 therefore gives identical parameters
@@ -26,6 +33,7 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
+from sim_bridge.env_api import episode_seed
 from skill_critic_ros.core.algo import AlgoConfig, Agent, Learner
 from skill_critic_ros.core.io import CheckpointError, CheckpointMismatchError, atomic_torch_save, safe_torch_load
 from skill_critic_ros.core.logger import MetricLogger
@@ -37,11 +45,6 @@ RESUMABLE_CHANGES = frozenset({
     "total_steps", "resume", "eval_interval", "eval_episodes", "checkpoint_interval", "checkpoint_replay",
     "log_interval", "progress_interval_s", "tensorboard", "num_threads", "run_dir",
 })
-
-
-def train_episode_seed(seed: int, episode: int) -> int:
-    """Reset seed of training episode ``episode`` (so a resumed run meets the same episodes)."""
-    return seed * 1_000_003 + episode
 
 
 def eval_episode_seed(seed: int, episode: int) -> int:
@@ -117,7 +120,7 @@ class Collector:
     stats: EpisodeStats = field(default_factory=EpisodeStats)
 
     def start(self, env, seed: int) -> None:
-        self.obs, _ = env.reset(seed=train_episode_seed(seed, self.episode))
+        self.obs, _ = env.reset(seed=episode_seed(seed, self.episode))
         self.k, self.actions, self.stats = 0, [], EpisodeStats()
 
     def state_dict(self) -> dict:
@@ -209,6 +212,12 @@ def _stderr(line: str) -> None:
 # ----------------------------------------------------------------------------------------------------
 # The runner
 # ----------------------------------------------------------------------------------------------------
+def sync_policies(acting: Agent, learned: Agent) -> None:
+    """Copy the learner's policy weights (and its warm-up flag) into the acting Agent."""
+    acting.load_hl_state_dict(learned.hl_state_dict())
+    acting.load_ll_state_dict(learned.ll_state_dict())
+
+
 def load_skill_model(cfg: AlgoConfig, spec):
     """The Stage 1 model at ``cfg.skill_checkpoint`` (checked against ``spec``), or None for flat algos."""
     if not cfg.hierarchical:
@@ -260,7 +269,10 @@ def run_training(
     ckpt_path = run_dir / CHECKPOINT_NAME
 
     learner = Learner(cfg, spec, skill_model)
-    agent = learner.agent
+    # The acting policies: a separate Agent (as in the node graph, where skill_selector and ll_policy hold
+    # their own) that loads the learner's weights at the sync points only (Learner.next_policy_sync).
+    acting = Agent.build(cfg, spec, skill_model, cfg.seed)
+    sync_policies(acting, learner.agent)
     assembler = learner.make_assembler(strict=True)
     collector = Collector()
     env_steps = 0
@@ -271,6 +283,7 @@ def run_training(
             raise CheckpointError(f"{ckpt_path}: not a Stage 2 run checkpoint")
         check_resumable(state["config"], cfg)
         learner.load_state_dict(state["learner"])
+        acting.load_state_dict(state["acting_agent"])
         assembler.load_state_dict(state["assembler"])
         collector.restore(state["collector"], env, cfg.seed)
         env_steps = int(state["env_steps"])
@@ -302,6 +315,7 @@ def run_training(
                 "config": cfg.to_dict(),
                 "env_steps": env_steps,
                 "learner": learner.state_dict(include_replay=cfg.checkpoint_replay),
+                "acting_agent": acting.state_dict(),
                 "assembler": assembler.state_dict(),
                 "collector": collector.state_dict(),
             },
@@ -311,7 +325,7 @@ def run_training(
     def run_eval() -> dict[str, float]:
         if cfg.eval_episodes == 0:
             return {}
-        metrics = evaluate(agent, eval_env, cfg.eval_episodes, cfg.seed)
+        metrics = evaluate(learner.agent, eval_env, cfg.eval_episodes, cfg.seed)  # the newest weights
         progress.last_eval = metrics["eval/success"]
         logger.log(env_steps, metrics)
         return metrics
@@ -321,19 +335,21 @@ def run_training(
     t_start = time.perf_counter()
     while env_steps < cfg.total_steps:
         c = collector
-        if agent.hierarchical and c.k == 0:
-            c.z = agent.select_skill(c.obs)
-        a = agent.act(c.obs, c.z, c.k)
+        if acting.hierarchical and c.k == 0:
+            c.z = acting.select_skill(c.obs)
+        a = acting.act(c.obs, c.z, c.k)
         next_obs, r, terminated, truncated, info = env.step(a)
         c.actions.append(a)
         c.stats.record(r, info)
         learner.add(assembler.add_tick(c.obs, c.z, c.k, a, r, next_obs, terminated, truncated))
         env_steps += 1
-        c.k = (c.k + 1) % agent.H
+        c.k = (c.k + 1) % acting.H
 
         n_hl, n_ll = learner.updates_due(env_steps)
         if n_hl or n_ll:
             last_metrics.update(learner.update(n_hl, n_ll))  # keep the latest HL and LL values
+        if learner.next_policy_sync(env_steps - 1) <= env_steps:
+            sync_policies(acting, learner.agent)
 
         if terminated or truncated:
             s = c.stats

@@ -17,6 +17,10 @@ The low-level target (Alg. 2 lines 3-6) lives here and nowhere else:
   target is used for every step; at k = H-1 the "next" LL state is then (s', z, 0) with the old skill,
   the only LL state available without Q^z (the reference code's behaviour for that ablation).
 
+Temperatures: the displayed V^H (eq. spirl_bellman) and V^L (eq. ll_bellman) omit the temperature;
+the objectives they solve (eq. HL obj, eq. LL obj) weight the KL by alpha_z / alpha_a, as eq. Qatau and
+the SPiRL / Skill-Critic code do, so every target here subtracts alpha * KL (identical at alpha = 1).
+
 Arrival regulariser: eq. Qat subtracts alpha_z * KL(pi_z(.|s') || p(.|s')), the regulariser of the
 high-MDP value V^H at the state where the new skill is chosen (``"hl"``, the default). The reference
 code subtracts alpha_a * KL_a at s' instead (``"ll"``); the caller computes either, see ll.py.

@@ -39,7 +39,7 @@ SCHEMA: tuple[Param, ...] = COMMON_SCHEMA + (
 class LLPolicyNode(PolicyNode):
     POLICY = "ll"
     OUTPUT = topics.ACTION
-    COUNTERS = ("actions_published", "waits/skill", "held_skill", "no_skill")
+    COUNTERS = ("actions_published", "skills", "waits/skill", "held_skill", "no_skill")
 
     def __init__(self, argv: Sequence[str]) -> None:
         super().__init__(NODE_NAME, SCHEMA, argv)
@@ -66,6 +66,7 @@ class LLPolicyNode(PolicyNode):
                             f"than the held one of tick {cur.tick} (episode {cur.episode})")
             return
         self._skill = sk
+        self.counts["skills"] += 1
         self.retry_pending()
 
     def answer(self, s: state_msg.State) -> bool:

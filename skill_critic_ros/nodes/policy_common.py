@@ -115,10 +115,16 @@ class HeldWeights:
 
 
 # --------------------------------------------------------------------------------------- the Agent ---
-def policy_config(params: Mapping[str, Any]) -> AlgoConfig:
-    """AlgoConfig with the fields that shape the policies (the rest is unused by Agent.build)."""
-    shaping = ("algo", "seed", "skill_checkpoint", "log_sigma_a", "actor_hidden", "reskill_residual_weight")
-    return AlgoConfig(**{k: params[k] for k in shaping if k in params})
+SHAPING = ("algo", "seed", "skill_checkpoint", "log_sigma_a", "actor_hidden", "reskill_residual_weight")
+
+
+def policy_config(node: str, params: Mapping[str, Any]) -> AlgoConfig:
+    """The trainer's AlgoConfig (params/trainer.yaml) with this node's values of the fields that shape the
+    policies (the only ones Agent.build reads). ParamError names this node's parameter."""
+    try:
+        return AlgoConfig.resolve(overrides={k: params[k] for k in SHAPING if k in params})
+    except (ParamError, ValueError) as e:
+        raise ParamError(str(e).replace("'trainer.", f"'{node}.")) from e
 
 
 def load_checkpoint_param(node: str, params: Mapping[str, Any]) -> dict | None:
@@ -152,7 +158,7 @@ def build_agent(node: str, params: Mapping[str, Any], spec, payload: dict | None
     Raises ParamError naming the parameter whose file does not fit ``spec``."""
     from skill_critic_ros.core.skills import load_skill_checkpoint
 
-    cfg = policy_config(params)
+    cfg = policy_config(node, params)
     skill_model = None
     is_skills = payload is not None and payload.get("format") == SKILLS_FORMAT
     if cfg.hierarchical:
@@ -186,6 +192,7 @@ class PolicyNode(ParamNode):
 
     def __init__(self, node_name: str, schema: Sequence[Param], argv: Sequence[str]) -> None:
         super().__init__(node_name, schema, argv)
+        policy_config(node_name, self.params)  # e.g. actor_hidden: [] is refused here, before any waiting
         self.check_params()
         torch.set_num_threads(1)  # tiny per-tick inference; the learner owns the other core
         p = self.params

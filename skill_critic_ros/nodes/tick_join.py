@@ -186,5 +186,10 @@ class TickJoiner:
             del self._skills[tick]
 
     @property
+    def waiting(self) -> tuple[int, float] | None:
+        """(tick, since when) the head waits for a missing piece or state; None if nothing is missing."""
+        return self._waiting
+
+    @property
     def buffered(self) -> int:
         return len(self._states) + len(self._actions) + len(self._skills)
