@@ -24,7 +24,7 @@ trainer:
     # --- schedule (Alg. 1) ----------------------------------------------------------------------
     total_steps: 100000
     hl_warmup_steps: 30000            # paper: 1M on the mazes; LL frozen at the decoder mean until then
-    learning_starts: 5000             # 2.5 maze episodes of random skills before the first update
+    learning_starts: 5000             # 2.5 maze episodes with the initial (prior) policies, then updates
     hl_updates_per_skill: 1.0         # reference: one HL step per skill (H env steps)
     ll_updates_per_step: 0.1          # reference: one LL step per H env steps
     policy_sync_interval: 100         # acting policies take the learner's weights every 100 env steps (a lag
@@ -55,7 +55,7 @@ trainer:
     arrival_regulariser: hl           # eq. Qat as printed (alpha_z KL_z); ll = reference code (alpha_a KL_a)
     target_entropy_per_dim: -1.0      # SAC's -|A| (sac, bc_sac, reskill residual, ll_prior=uniform)
     reskill_residual_weight: 0.2
-    bc_steps: 5000                    # bc_sac: behaviour cloning before SAC (~15 s here)
+    bc_steps: 5000                    # bc_sac: behaviour cloning before SAC (~3 ms a step: ~15 s here)
 
     # --- evaluation, logging, checkpoints -------------------------------------------------------
     run_dir: runs/{task}/{algo}_s{seed}
@@ -69,3 +69,4 @@ trainer:
     tensorboard: true
     num_threads: 1                    # one core for the learner (the machine has 2; env and nodes use the other)
     join_timeout: 2.0                 # trainer node only: wait for a tick's state/skill/action this long
+    metrics_period: 1.0               # trainer node only: s between counter messages on 'metrics' (0 = off)

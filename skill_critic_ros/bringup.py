@@ -235,12 +235,14 @@ class EpisodeMonitor:
         self.done: list[EpisodeResult] = []
         self.current: EpisodeResult | None = None
         self.last_tick: int | None = None
+        self.handled = 0
         self.lost = 0  # states that never arrived (gaps in 'tick'); an episode with a gap is not counted
         self.node.create_subscription(JointState, topics.STATE, self._on_state, qos.STATE)
 
     def _on_state(self, msg) -> None:
         from msgs_py import DecodeError
 
+        self.handled += 1
         try:
             s = self._decode(msg)
         except DecodeError as e:
@@ -280,10 +282,11 @@ class EpisodeMonitor:
         """Handle what arrives within ``timeout`` s and everything queued behind it (the sim runs at
         ~1000 ticks/s: one callback per turn would fall behind the LOCKSTEP queue depth)."""
         self.ex.spin_once(timeout_sec=timeout)
-        for _ in range(1000):
-            if self.finished:
-                return
+        while not self.finished:
+            before = self.handled
             self.ex.spin_once(timeout_sec=0.0)
+            if self.handled == before:  # nothing was queued
+                return
 
     def close(self) -> None:
         import rclpy
@@ -316,11 +319,12 @@ class Stopper:
         self.event.set()
 
 
-def run_graph(plan: Plan, args: argparse.Namespace, out=sys.stdout,
+def run_graph(plan: Plan, args: argparse.Namespace, out=None,
               on_started: Callable[[ProcessGroup], None] | None = None) -> int:
     """Start the plan's nodes, supervise them until the end of the mode, stop them; the exit status.
 
     ``on_started(group)`` is called once every node is started (fault tests use it to kill one)."""
+    out = sys.stdout if out is None else out
     env = {} if "ROS_AUTOMATIC_DISCOVERY_RANGE" in os.environ else {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     group = ProcessGroup(out=out)
     stopper = Stopper()

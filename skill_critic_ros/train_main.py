@@ -1,7 +1,7 @@
 """Plain CLI of the in-process Stage 2 runner (no ROS needed).
 
-    python -m skill_critic_ros.train_main --params-file params/tasks/diagonal_maze.yaml \
-        --set algo=spirl --set total_steps=50000
+    python -m skill_critic_ros.train_main --params-file params/tasks/diagonal_maze.yaml --set algo=spirl
+    python -m skill_critic_ros.train_main --params-file params/tasks/diagonal_maze.yaml --set resume=true
 
 Parameters: params/trainer.yaml (defaults), then each ``--params-file`` (ROS format; sections
 ``trainer`` and ``/**``), then ``--set name=value`` (or ``--ros-args -p name:=value``). Schema,

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable
 
 import rclpy
 import torch
@@ -107,11 +107,6 @@ class Peer:
     def spin_until(self, cond: Callable[[], bool], timeout: float, what: str, child: Child | None = None) -> None:
         spin_until(self.ex, cond, timeout, what, child)
 
-    def spin_for_messages(self, n: int = 20) -> None:
-        """Process whatever is already queued (bounded: at most n executor turns of 10 ms)."""
-        for _ in range(n):
-            self.ex.spin_once(timeout_sec=0.01)
-
     def close(self) -> None:
         self.ex.shutdown(timeout_sec=0.0)
         self.node.destroy_node()
@@ -121,7 +116,3 @@ def wait_matched(peer: Peer, pub_key: str, n: int, child: Child, timeout: float 
     pub = peer.pub[pub_key]
     peer.spin_until(lambda: pub.get_subscription_count() >= n, timeout, f"{n} subscriber(s) on {pub.topic_name}",
                     child)
-
-
-def stop_all(children: Sequence[Child]) -> list[int]:
-    return [c.stop() for c in children]

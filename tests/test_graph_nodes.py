@@ -7,7 +7,6 @@ Every wait has a deadline; nothing sleeps.
 """
 from __future__ import annotations
 
-import io
 import signal
 
 import numpy as np
@@ -27,7 +26,6 @@ from sim_bridge import make_env
 from sim_bridge.env_api import episode_seed
 from skill_critic_ros import config
 from skill_critic_ros.core.algo import TRAINER_SCHEMA, AlgoConfig, Agent
-from skill_critic_ros.core.io import CheckpointMismatchError
 from skill_critic_ros.core.skills import load_skill_checkpoint
 from skill_critic_ros.nodes import ll_policy, skill_selector
 from skill_critic_ros.nodes.policy_common import APPLIED, MISMATCHED, STALE, HeldWeights
@@ -319,6 +317,41 @@ def test_ll_policy_acts_on_every_tick_with_its_own_skill_only(maze, peer, tmp_pa
     assert [(a.tick, a.episode) for a in p.actions] == [(0, 0), (1, 0), (2, 0), (3, 0), (4, 0), (6, 1)]
     for got, want in zip(p.actions, expected):
         assert np.array_equal(got.action, want)
+
+
+def test_ll_policy_free_run_holds_the_skill_and_counts_it(maze, peer, tmp_path):
+    """free_run, no trainer: acts at once with the initial weights and the held skill (counted)."""
+    spec, skills_path, sm = maze
+    child = Child(node_cmd(LL_POLICY, f"skill_checkpoint:={skills_path}", "wait_for_subscribers:=1", "mode:=free_run",
+                           "wait_for_weights:=false", "metrics_period:=0.1"), tmp_path / "ll.log")
+    p = peer("ll_free_peer", child)
+    try:
+        p.listen("action")
+        p.send_spec(spec)
+        wait_matched(p, "state", 1, child)
+        wait_matched(p, "skill", 1, child)
+        ref = local_agent(spec, sm)
+        obs = make_env(TASK, max_episode_steps=MAX_STEPS).reset(seed=0)[0]
+        z0 = np.full(NZ, 0.5, np.float32)
+        p.send_state(spec, 0, 0, 0, obs)  # no skill held at all: cannot act
+        p.spin_until(lambda: p.latest("ll_policy/no_skill") == 1, 60, "no_skill", child)
+        p.pub["skill"].publish(skill_msg.encode(1, 0, H, z0))
+        p.spin_until(lambda: p.latest("ll_policy/skills") == 1, 60, "the skill", child)
+        p.send_state(spec, 5, 0, 5, obs)  # needs the skill of tick 4: acts with the held one (k = 1)
+        p.spin_until(lambda: len(p.actions) == 1 and p.latest("ll_policy/held_skill") == 1, 60, "held skill", child)
+    finally:
+        child.proc.send_signal(signal.SIGINT)
+        rc = child.wait(timeout=30)
+    assert rc == 0, child.log
+    assert (p.actions[0].tick, p.actions[0].episode) == (5, 0)
+    assert np.array_equal(p.actions[0].action, ref.act(obs, z0, 1))
+
+
+def test_sigint_while_waiting_for_the_simulation_exits_zero(tmp_path):
+    child = Child(node_cmd(SELECTOR), tmp_path / "selector.log")
+    child.wait_for_output("waiting for the environment description", 90)
+    child.proc.send_signal(signal.SIGINT)
+    assert child.wait(timeout=30) == 0, child.log
 
 
 @pytest.mark.parametrize("module,param,expected", [

@@ -102,6 +102,7 @@ TRAINER_SCHEMA: tuple[Param, ...] = (
     Param("tensorboard", bool, "write TensorBoard event files next to metrics.csv"),
     Param("num_threads", int, "torch CPU threads", 1, 256),
     Param("join_timeout", float, "trainer node: seconds to wait for the pieces of a tick before dropping it", 0.001, 3600.0),
+    Param("metrics_period", float, "trainer node: seconds between counter messages on 'metrics'; 0 = none", 0.0, 3600.0),
 )
 
 
@@ -158,6 +159,7 @@ class AlgoConfig:
     tensorboard: bool
     num_threads: int
     join_timeout: float
+    metrics_period: float
 
     def __post_init__(self) -> None:
         for name in ("critic_hidden", "actor_hidden"):

@@ -25,6 +25,7 @@ import time
 from collections import Counter
 from typing import Any, Callable, Mapping, Sequence
 
+import rclpy.logging
 import torch
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
@@ -354,7 +355,5 @@ class PolicyNode(ParamNode):
 
     def destroy_node(self) -> None:
         summary = "shutting down: " + ", ".join(f"{k}={v:g}" for k, v in self.counters().items())
-        import rclpy.logging
-
         (self.get_logger() if self.context.ok() else rclpy.logging.get_logger(self.get_name() + ".exit")).info(summary)
         super().destroy_node()
