@@ -44,6 +44,7 @@ RUN_FORMAT = "skill_critic_ros.stage2_run/1"
 RESUMABLE_CHANGES = frozenset({
     "total_steps", "resume", "eval_interval", "eval_episodes", "checkpoint_interval", "checkpoint_replay",
     "log_interval", "progress_interval_s", "tensorboard", "num_threads", "run_dir",
+    "join_timeout", "metrics_period",  # trainer node only: no effect on learning
 })
 
 
@@ -301,6 +302,7 @@ def run_training(
     if not learner.bc_done:
         write(f"[{cfg.algo}] behaviour cloning for {cfg.bc_steps} steps")
         logger.log(env_steps, learner.pretrain(demos))
+        sync_policies(acting, learner.agent)  # act with the cloned actor from the first step (a sync point)
 
     def total_updates() -> int:
         return sum(p.updates for p in (learner.hl, learner.ll) if p is not None)

@@ -152,9 +152,8 @@ class Trainer(ParamNode):
         self.drops.declare(spec_topic, ("malformed",))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(max(cfg.join_timeout / 4.0, 0.005), self._watchdog, clock=steady)
-        metrics_period = getattr(cfg, "metrics_period", 1.0)  # TEMP until the schema has it
-        if metrics_period > 0:
-            self.create_timer(metrics_period, self._publish_metrics, clock=steady)
+        if cfg.metrics_period > 0:
+            self.create_timer(cfg.metrics_period, self._publish_metrics, clock=steady)
         log_startup(self, f"{cfg.algo}, {'resumed at env step ' + str(self.env_steps) if resumed else 'new run'}, "
                           f"run dir {self.run_dir}", self.params)
 

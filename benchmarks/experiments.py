@@ -1,0 +1,586 @@
+"""Experiment harness for the paper's maze results: Stage 1 once, then many Stage 2 runs, resumable.
+
+    .venv/bin/python benchmarks/experiments.py run main --budget pilot --workers 2 --seeds 0 1 2
+    .venv/bin/python benchmarks/experiments.py run ablations --budget pilot
+    .venv/bin/python benchmarks/experiments.py status main --budget pilot
+    .venv/bin/python benchmarks/report.py --experiment main --budget pilot
+
+An experiment (``benchmarks/experiments/<name>.yaml``) is a list of variants (task, algorithm, trainer
+overrides) x seeds; a budget (``budgets.yaml``) fixes the Stage 1 data/epochs and the Stage 2 schedule.
+Every variant of every experiment at one budget fine-tunes from ONE Stage 1 checkpoint, made once
+(``<root>/stage1/<budget>/``: ``demos.h5`` by ``python -m sim_bridge.demos``, ``pretrain/skills.pt`` by
+``python -m skill_critic_ros.pretrain_main``) and reused.
+
+Each Stage 2 run is a subprocess of the train CLI (``python -m skill_critic_ros.train_main``, the
+in-process runner), so a crash of one run does not stop the others; ``--workers`` of them run at once
+(one core each: ``num_threads=1``). Layout of a run directory
+``<root>/<experiment>/<budget>/<task>/<variant>_s<seed>/``:
+
+    metrics.csv, events.*, checkpoint.pt   written by the runner
+    train.log                              the run's stdout/stderr (appended per attempt)
+    run_info.json                          experiment, budget, task, variant, algo, seed, pipeline, command
+    attempts.jsonl                         one line per attempt: start step, seconds, exit status
+    done.json                              written atomically after the final checkpoint was verified
+
+Resuming: invoking the same command again skips runs whose ``done.json`` matches the budget's
+``total_steps``, and continues every other run from its ``checkpoint.pt`` (``resume: true``); a run
+without a checkpoint restarts from scratch (its partial metrics are removed first, so no step is
+logged twice). Ctrl-C stops the children (SIGINT, then SIGKILL after a deadline); their last periodic
+checkpoints stay valid. Exit status: 0 all runs done, 1 some run failed, 2 bad arguments/definitions,
+130 interrupted.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+EXPERIMENTS_DIR = Path(__file__).resolve().parent / "experiments"
+DEFAULT_RUNS_ROOT = ROOT / "runs" / "experiments"
+DONE_NAME = "done.json"
+DONE_FORMAT = "skill_critic_ros.experiment_run/1"
+PIPELINE_IN_PROCESS = "in-process"
+STOP_DEADLINE_S = 30.0  # SIGINT -> SIGKILL
+# Trainer parameters the harness owns: an experiment or budget must not set them.
+HARNESS_KEYS = frozenset({"task", "algo", "seed", "run_dir", "resume", "skill_checkpoint", "dataset", "num_threads"})
+ALGOS = ("skill_critic", "spirl", "reskill", "sac", "bc_sac")
+
+
+class DefinitionError(ValueError):
+    """An experiment or budget definition is malformed (names the file and the entry)."""
+
+
+# ----------------------------------------------------------------------------------------------------
+# Definitions
+# ----------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Variant:
+    """One configuration of an experiment: a task, an algorithm and trainer overrides."""
+
+    name: str
+    task: str
+    algo: str
+    overrides: dict = field(default_factory=dict, hash=False, compare=False)
+
+
+@dataclass(frozen=True)
+class Budget:
+    name: str
+    collect_demos: dict
+    pretrain: dict
+    trainer: dict
+
+    @property
+    def total_steps(self) -> int:
+        return int(self.trainer["total_steps"])
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    path: Path
+    seeds: tuple[int, ...]
+    variants: tuple[Variant, ...]
+    budgets: dict
+
+    def budget(self, name: str) -> Budget:
+        if name not in self.budgets:
+            raise DefinitionError(f"{self.path}: no budget {name!r} (have {sorted(self.budgets)})")
+        b = self.budgets[name] or {}
+        unknown = set(b) - {"collect_demos", "pretrain", "trainer"}
+        if unknown:
+            raise DefinitionError(f"{self.path}: budget {name!r} has unknown sections {sorted(unknown)}")
+        trainer = dict(b.get("trainer") or {})
+        if "total_steps" not in trainer:
+            raise DefinitionError(f"{self.path}: budget {name!r} must set trainer.total_steps")
+        _check_harness_keys(trainer, f"{self.path}: budget {name!r}")
+        return Budget(name, dict(b.get("collect_demos") or {}), dict(b.get("pretrain") or {}), trainer)
+
+
+def _check_harness_keys(overrides: dict, where: str) -> None:
+    bad = sorted(set(overrides) & HARNESS_KEYS)
+    if bad:
+        raise DefinitionError(f"{where}: {bad} are set by the harness, not by a definition")
+
+
+def resolve_experiment_path(name_or_path: str) -> Path:
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        return p.resolve()
+    return EXPERIMENTS_DIR / f"{name_or_path}.yaml"
+
+
+def load_experiment(name_or_path: str) -> Experiment:
+    """Read ``benchmarks/experiments/<name>.yaml`` (or a path): variants, seeds and budgets."""
+    path = resolve_experiment_path(name_or_path)
+    if not path.is_file():
+        have = sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.yaml") if p.stem != "budgets")
+        raise DefinitionError(f"no experiment {name_or_path!r} ({path} missing; have {have})")
+    doc = yaml.safe_load(path.read_text()) or {}
+    name = str(doc.get("name") or path.stem)
+    seeds = tuple(int(s) for s in doc.get("seeds", [0]))
+    variants: list[Variant] = []
+    if "grid" in doc:
+        g = doc["grid"]
+        for task in g["tasks"]:
+            for algo in g["algos"]:
+                variants.append(Variant(str(algo), str(task), str(algo), dict(g.get("set") or {})))
+    for i, v in enumerate(doc.get("variants") or []):
+        where = f"{path}: variants[{i}]"
+        missing = {"name", "task", "algo"} - set(v)
+        if missing:
+            raise DefinitionError(f"{where} lacks {sorted(missing)}")
+        variants.append(Variant(str(v["name"]), str(v["task"]), str(v["algo"]), dict(v.get("set") or {})))
+    if not variants:
+        raise DefinitionError(f"{path}: no 'grid' and no 'variants'")
+    seen = set()
+    for v in variants:
+        if v.algo not in ALGOS:
+            raise DefinitionError(f"{path}: variant {v.name!r}: algo {v.algo!r} is not one of {ALGOS}")
+        _check_harness_keys(v.overrides, f"{path}: variant {v.name!r}")
+        if (v.task, v.name) in seen:
+            raise DefinitionError(f"{path}: variant {v.name!r} appears twice for task {v.task!r}")
+        seen.add((v.task, v.name))
+    if "budgets" in doc:
+        budgets = doc["budgets"]
+    elif "budgets_file" in doc:
+        budgets = yaml.safe_load((path.parent / doc["budgets_file"]).read_text())
+    else:
+        raise DefinitionError(f"{path}: needs 'budgets' or 'budgets_file'")
+    return Experiment(name, path, seeds, tuple(variants), dict(budgets))
+
+
+# ----------------------------------------------------------------------------------------------------
+# Runs
+# ----------------------------------------------------------------------------------------------------
+def format_value(v: Any) -> str:
+    """A parameter value as text that ``config.parse_value`` reads back as the same value."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return json.dumps(list(v))
+    return str(v)
+
+
+def set_args(values: dict) -> list[str]:
+    out: list[str] = []
+    for k, v in values.items():
+        out += ["--set", f"{k}={format_value(v)}"]
+    return out
+
+
+@dataclass
+class Stage1:
+    """The shared Stage 1 products of one budget: demonstrations and the skill checkpoint."""
+
+    root: Path
+    budget: Budget
+    python: str = sys.executable
+
+    @property
+    def dir(self) -> Path:
+        return self.root / "stage1" / self.budget.name
+
+    @property
+    def demos(self) -> Path:
+        return self.dir / "demos.h5"
+
+    @property
+    def skills(self) -> Path:
+        return self.dir / "pretrain" / "skills.pt"
+
+    @property
+    def done_path(self) -> Path:
+        return self.dir / DONE_NAME
+
+    def commands(self) -> list[list[str]]:
+        collect = {**self.budget.collect_demos, "out": str(self.demos), "progress": False}
+        pretrain = {**self.budget.pretrain, "dataset": str(self.demos), "output_dir": str(self.skills.parent),
+                    "progress": False}
+        return [[self.python, "-m", "sim_bridge.demos", *set_args(collect)],
+                [self.python, "-m", "skill_critic_ros.pretrain_main", *set_args(pretrain)]]
+
+    def is_done(self) -> bool:
+        return self.done_path.is_file() and self.skills.is_file() and self.demos.is_file()
+
+    def ensure(self, write: Callable[[str], None]) -> bool:
+        """Make the Stage 1 products unless they exist; False if a command failed (see stage1.log)."""
+        if self.is_done():
+            write(f"[stage1 {self.budget.name}] reusing {self.skills} (made {read_json(self.done_path)['finished']})")
+            return True
+        self.dir.mkdir(parents=True, exist_ok=True)
+        log = self.dir / "stage1.log"
+        t0 = time.time()
+        steps = []
+        for cmd in self.commands():
+            write(f"[stage1 {self.budget.name}] {' '.join(cmd[1:4])} ... (log {log})")
+            t = time.time()
+            with open(log, "a") as f:
+                f.write(f"\n$ {' '.join(cmd)}\n")
+                f.flush()
+                rc = subprocess.call(cmd, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT, env=child_env())
+            steps.append({"command": cmd, "seconds": round(time.time() - t, 1), "rc": rc})
+            if rc != 0:
+                write(f"[stage1 {self.budget.name}] FAILED (exit {rc}); see {log}")
+                return False
+        atomic_write_json(self.done_path, {"format": DONE_FORMAT, "finished": now_iso(),
+                                           "seconds": round(time.time() - t0, 1), "steps": steps,
+                                           "budget": {"collect_demos": self.budget.collect_demos,
+                                                      "pretrain": self.budget.pretrain}})
+        write(f"[stage1 {self.budget.name}] done in {time.time() - t0:.0f} s: {self.skills}")
+        return True
+
+
+@dataclass
+class Run:
+    """One Stage 2 run: a variant at a seed, with the budget's schedule."""
+
+    experiment: str
+    budget: Budget
+    variant: Variant
+    seed: int
+    root: Path
+    stage1: Stage1
+    extra: dict = field(default_factory=dict)  # command-line --set overrides (all runs)
+    python: str = sys.executable
+
+    @property
+    def name(self) -> str:
+        return f"{self.variant.task}/{self.variant.name}_s{self.seed}"
+
+    @property
+    def dir(self) -> Path:
+        return self.root / self.experiment / self.budget.name / self.variant.task / f"{self.variant.name}_s{self.seed}"
+
+    @property
+    def total_steps(self) -> int:
+        return int(self.trainer_values()["total_steps"])
+
+    def trainer_values(self) -> dict:
+        return {**self.budget.trainer, **self.variant.overrides, **self.extra}
+
+    def command(self) -> list[str]:
+        task_file = ROOT / "params" / "tasks" / f"{self.variant.task}.yaml"
+        files = ["--params-file", str(task_file)] if task_file.is_file() else []
+        owned = {"task": self.variant.task, "algo": self.variant.algo, "seed": self.seed, "run_dir": str(self.dir),
+                 "resume": True, "skill_checkpoint": str(self.stage1.skills), "dataset": str(self.stage1.demos),
+                 "num_threads": 1}
+        return [self.python, "-m", "skill_critic_ros.train_main", *files,
+                *set_args(self.trainer_values()), *set_args(owned)]
+
+    def done(self) -> dict | None:
+        """The done marker if it is valid for this budget (same total_steps, checkpoint present)."""
+        path = self.dir / DONE_NAME
+        if not path.is_file() or not (self.dir / "checkpoint.pt").is_file():
+            return None
+        try:
+            d = read_json(path)
+        except (OSError, ValueError):
+            return None
+        return d if d.get("format") == DONE_FORMAT and int(d.get("total_steps", -1)) == self.total_steps else None
+
+    def logged_step(self) -> int:
+        """The newest env step in metrics.csv (0 if none): progress of a running or partial run."""
+        return last_csv_step(self.dir / "metrics.csv")
+
+
+def last_csv_step(path: Path) -> int:
+    try:
+        with open(path, "rb") as f:
+            f.seek(0, os.SEEK_END)
+            f.seek(max(0, f.tell() - 4096))
+            lines = f.read().decode(errors="replace").strip().splitlines()
+    except OSError:
+        return 0
+    for line in reversed(lines):
+        head = line.split(",", 1)[0]
+        try:
+            return int(float(head))
+        except ValueError:
+            continue
+    return 0
+
+
+def checkpoint_steps(path: Path) -> int:
+    """env_steps stored in a runner checkpoint (loaded with weights_only=True)."""
+    from skill_critic_ros.core.io import safe_torch_load
+
+    return int(safe_torch_load(path)["env_steps"])
+
+
+# ----------------------------------------------------------------------------------------------------
+# Small utilities
+# ----------------------------------------------------------------------------------------------------
+def now_iso() -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%S%z")
+
+
+def read_json(path: Path) -> dict:
+    return json.loads(Path(path).read_text())
+
+
+def atomic_write_json(path: Path, obj: Any) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w") as f:
+        json.dump(obj, f, indent=1)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def child_env() -> dict:
+    env = dict(os.environ)
+    env.update(OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    return env
+
+
+def fmt_time(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "?"
+    m, s = divmod(int(seconds), 60)
+    h, m = divmod(m, 60)
+    return f"{h}h{m:02d}m{s:02d}s" if h else f"{m}m{s:02d}s"
+
+
+# ----------------------------------------------------------------------------------------------------
+# Execution
+# ----------------------------------------------------------------------------------------------------
+@dataclass
+class Outcome:
+    run: Run
+    status: str  # done | skipped | failed | interrupted
+    seconds: float = 0.0
+    detail: str = ""
+
+
+def clear_partial(run: Run) -> None:
+    """A run without a checkpoint restarts from step 0: drop its partial metrics and TB events."""
+    for p in [run.dir / "metrics.csv", *run.dir.glob("events.out.tfevents.*")]:
+        p.unlink(missing_ok=True)
+
+
+def stop_process(proc: subprocess.Popen, deadline_s: float = STOP_DEADLINE_S) -> None:
+    """SIGINT to the child's process group (it checkpoints nothing new, exits 130), SIGKILL after a deadline."""
+    if proc.poll() is not None:
+        return
+    try:
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(timeout=deadline_s)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    except ProcessLookupError:
+        pass
+
+
+def execute(run: Run, stop: threading.Event, running: dict) -> Outcome:
+    """Run (or continue) one Stage 2 run in a subprocess; write done.json when it finished."""
+    if run.done() is not None:
+        return Outcome(run, "skipped")
+    if stop.is_set():
+        return Outcome(run, "interrupted")
+    run.dir.mkdir(parents=True, exist_ok=True)
+    ckpt = run.dir / "checkpoint.pt"
+    start_step = checkpoint_steps(ckpt) if ckpt.is_file() else 0
+    if start_step == 0:
+        clear_partial(run)
+    cmd = run.command()
+    atomic_write_json(run.dir / "run_info.json", {
+        "experiment": run.experiment, "budget": run.budget.name, "task": run.variant.task,
+        "variant": run.variant.name, "algo": run.variant.algo, "seed": run.seed, "pipeline": PIPELINE_IN_PROCESS,
+        "overrides": run.trainer_values(), "stage1": str(run.stage1.skills), "command": cmd})
+    t0 = time.time()
+    with open(run.dir / "train.log", "a") as log:
+        log.write(f"\n=== attempt {now_iso()} from step {start_step}\n$ {' '.join(cmd)}\n")
+        log.flush()
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, env=child_env(),
+                                start_new_session=True)
+        running[run.name] = proc
+        try:
+            while True:
+                try:
+                    rc = proc.wait(timeout=1.0)
+                    break
+                except subprocess.TimeoutExpired:
+                    if stop.is_set():
+                        stop_process(proc)
+                        rc = proc.returncode
+                        break
+        finally:
+            running.pop(run.name, None)
+    seconds = time.time() - t0
+    with open(run.dir / "attempts.jsonl", "a") as f:
+        f.write(json.dumps({"start": start_step, "seconds": round(seconds, 1), "rc": rc, "ended": now_iso()}) + "\n")
+    if rc != 0:
+        status = "interrupted" if stop.is_set() else "failed"
+        return Outcome(run, status, seconds, f"exit {rc}; see {run.dir / 'train.log'}")
+    steps = checkpoint_steps(ckpt) if ckpt.is_file() else -1
+    if steps < run.total_steps:
+        return Outcome(run, "failed", seconds, f"exit 0 but checkpoint at step {steps} < {run.total_steps}")
+    attempts = [json.loads(line) for line in (run.dir / "attempts.jsonl").read_text().splitlines() if line.strip()]
+    atomic_write_json(run.dir / DONE_NAME, {
+        "format": DONE_FORMAT, "total_steps": run.total_steps, "env_steps": steps, "finished": now_iso(),
+        "wall_seconds": round(sum(a["seconds"] for a in attempts), 1), "attempts": len(attempts)})
+    return Outcome(run, "done", seconds)
+
+
+def plan_runs(exp: Experiment, budget: Budget, root: Path, seeds: Sequence[int] | None = None,
+              tasks: Sequence[str] | None = None, variants: Sequence[str] | None = None,
+              extra: dict | None = None, python: str = sys.executable) -> tuple[Stage1, list[Run]]:
+    stage1 = Stage1(root, budget, python)
+    chosen = [v for v in exp.variants if (not tasks or v.task in tasks) and (not variants or v.name in variants)]
+    if not chosen:
+        raise DefinitionError(f"no variant of {exp.name} matches tasks={tasks} variants={variants}")
+    runs = [Run(exp.name, budget, v, s, root, stage1, dict(extra or {}), python)
+            for s in (seeds or exp.seeds) for v in chosen]  # seed-major: every variant gets seed 0 first
+    return stage1, runs
+
+
+def run_experiment(stage1: Stage1, runs: list[Run], workers: int, progress_interval_s: float = 30.0,
+                   write: Callable[[str], None] = print) -> list[Outcome]:
+    """Stage 1 (once), then every run in a pool of ``workers``; a progress line every interval."""
+    if not stage1.ensure(write):
+        return [Outcome(r, "failed", detail="stage 1 failed") for r in runs]
+    stop = threading.Event()
+    running: dict[str, subprocess.Popen] = {}
+    total_steps = sum(r.total_steps for r in runs)
+    start_steps = sum(r.total_steps if r.done() else min(r.logged_step(), r.total_steps) for r in runs)
+    todo = [r for r in runs if r.done() is None]
+    write(f"[{runs[0].experiment} {runs[0].budget.name}] {len(runs)} runs, {len(runs) - len(todo)} already done, "
+          f"{len(todo)} to run on {workers} workers; {total_steps} env steps in all")
+    outcomes: list[Outcome] = []
+    t0 = time.time()
+    previous = {}
+    for sig in (signal.SIGTERM,):
+        previous[sig] = signal.signal(sig, lambda *_: stop.set())
+    pool = ThreadPoolExecutor(max_workers=max(1, workers))
+    futures = [pool.submit(execute, r, stop, running) for r in runs]
+    try:
+        last = 0.0
+        while not all(f.done() for f in futures):
+            time.sleep(0.5)
+            if time.time() - last >= progress_interval_s:
+                last = time.time()
+                write(progress_line(runs, futures, running, start_steps, total_steps, t0))
+    except KeyboardInterrupt:
+        write("interrupted: stopping the running trainings (their last checkpoints stay valid)")
+        stop.set()
+    finally:
+        pool.shutdown(wait=True)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    outcomes = [f.result() for f in futures]
+    write(progress_line(runs, futures, running, start_steps, total_steps, t0))
+    return outcomes
+
+
+def progress_line(runs, futures, running, start_steps: int, total_steps: int, t0: float) -> str:
+    finished = [f.result() for f in futures if f.done()]
+    done = sum(r.done() is not None for r in runs)
+    failed = sum(o.status == "failed" for o in finished)
+    steps = sum(r.total_steps if r.done() else min(r.logged_step(), r.total_steps) for r in runs)
+    elapsed = time.time() - t0
+    rate = (steps - start_steps) / elapsed if elapsed > 0 else 0.0
+    eta = (total_steps - steps) / rate if rate > 0 else math.inf
+    return (f"[{runs[0].experiment} {runs[0].budget.name}] runs done {done}/{len(runs)} ({len(running)} running, "
+            f"{failed} failed) | env steps {steps}/{total_steps} ({100.0 * steps / max(total_steps, 1):.1f}%) | "
+            f"{rate:.0f} env steps/s | elapsed {fmt_time(elapsed)} | ETA {fmt_time(eta)}")
+
+
+def status_table(runs: list[Run]) -> str:
+    lines = [f"{'run':<36} {'state':<9} {'env steps':>17} {'wall':>9}"]
+    for r in runs:
+        d = r.done()
+        if d:
+            state, steps, wall = "done", d["env_steps"], fmt_time(d["wall_seconds"])
+        else:
+            state = "partial" if (r.dir / "checkpoint.pt").is_file() else ("started" if r.dir.exists() else "todo")
+            steps, wall = r.logged_step(), "-"
+        lines.append(f"{r.name:<36} {state:<9} {f'{steps}/{r.total_steps}':>17} {wall:>9}")
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------------------------------
+# CLI
+# ----------------------------------------------------------------------------------------------------
+def parse_set(items: Sequence[str]) -> dict:
+    from skill_critic_ros.config import parse_value
+
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise DefinitionError(f"--set {item!r}: expected name=value")
+        k, v = item.split("=", 1)
+        out[k.strip()] = parse_value(v)
+    _check_harness_keys(out, "--set")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="benchmarks/experiments.py", description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    for name in ("run", "status", "commands"):
+        p = sub.add_parser(name, help={"run": "run (or continue) an experiment",
+                                       "status": "show the state of every run",
+                                       "commands": "print the exact commands without running them"}[name])
+        p.add_argument("experiment", help="main | ablations | path to an experiment YAML")
+        p.add_argument("--budget", default="pilot", help="a budget of the experiment's budgets (default pilot)")
+        p.add_argument("--seeds", type=int, nargs="+", help="seeds (default: the experiment's)")
+        p.add_argument("--tasks", nargs="+", help="only these tasks")
+        p.add_argument("--variants", nargs="+", help="only these variants (for main: algorithm names)")
+        p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
+                       help="extra trainer override for every run (e.g. for smoke tests)")
+        p.add_argument("--root", default=str(DEFAULT_RUNS_ROOT), help="runs root (default runs/experiments)")
+        if name == "run":
+            p.add_argument("--workers", type=int, default=2, help="runs at once, one core each (default 2)")
+            p.add_argument("--progress-interval", type=float, default=30.0, help="s between progress lines")
+    args = ap.parse_args(argv)
+    try:
+        exp = load_experiment(args.experiment)
+        budget = exp.budget(args.budget)
+        stage1, runs = plan_runs(exp, budget, Path(args.root).resolve(), args.seeds, args.tasks, args.variants,
+                                 parse_set(args.sets))
+    except (DefinitionError, OSError, yaml.YAMLError, KeyError) as e:
+        print(f"experiments: {e}", file=sys.stderr)
+        return 2
+    if args.cmd == "status":
+        print(f"stage 1 ({budget.name}): {'done' if stage1.is_done() else 'not made'} -> {stage1.skills}")
+        print(status_table(runs))
+        return 0
+    if args.cmd == "commands":
+        for cmd in stage1.commands():
+            print(" ".join(cmd))
+        for r in runs:
+            print(" ".join(r.command()))
+        return 0
+    outcomes = run_experiment(stage1, runs, args.workers, args.progress_interval)
+    for o in outcomes:
+        if o.status in ("failed", "interrupted"):
+            print(f"  {o.status}: {o.run.name} {o.detail}")
+    print(status_table(runs))
+    if any(o.status == "interrupted" for o in outcomes):
+        return 130
+    return 1 if any(o.status == "failed" for o in outcomes) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,413 @@
+"""Report of an experiment (benchmarks/experiments.py): learning curves, trajectory plots, results table.
+
+    .venv/bin/python benchmarks/report.py --experiment main --budget pilot
+    .venv/bin/python benchmarks/report.py --experiment main --budget full \
+        --extra-run runs/graph/diagonal_maze/skill_critic_s0     # a run of the ROS node graph (trainer node)
+
+Reads every run directory of ``<root>/<experiment>/<budget>/`` (``metrics.csv``, ``run_info.json``,
+``done.json``, ``checkpoint.pt``) plus any ``--extra-run`` directory -- the trainer node writes the same
+``metrics.csv`` and a checkpoint with its ``config``, so its runs enter the same table with
+``pipeline = ros-graph`` -- and writes into ``--out`` (default ``benchmarks/results/<experiment>-<budget>/``):
+
+- ``curves_<task>.png``: evaluation return, evaluation time to goal and training-episode return vs env
+  steps; one line per variant (mean over seeds), shaded min-max over seeds;
+- ``trajectories_<task>_s<seed>.png``: a deterministic rollout of each plotted variant's final policy
+  (its checkpoint) from the evaluation start, over the maze layout (sim_bridge.maze.plot.plot_layout);
+- ``results.md``: the table (final eval return, success, time to goal, env steps to the first success,
+  wall-clock, pipeline), with the budget, seeds, commands and machine; also written into BENCHMARKS.md
+  between the markers of this experiment and budget (``--benchmarks-md``; ``--no-md`` to skip).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import platform
+import re
+import subprocess
+import sys
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from benchmarks.experiments import DEFAULT_RUNS_ROOT, DONE_NAME, fmt_time, read_json  # noqa: E402
+
+PIPELINE_GRAPH = "ros-graph"
+LABELS = {"skill_critic": "Skill-Critic", "spirl": "SPiRL", "reskill": "ReSkill", "sac": "SAC", "bc_sac": "BC+SAC"}
+TRAJECTORY_VARIANTS = ("spirl", "skill_critic")  # paper Fig. 4: SPiRL (right angles) vs Skill-Critic (diagonal)
+
+
+# ----------------------------------------------------------------------------------------------------
+# Loading runs
+# ----------------------------------------------------------------------------------------------------
+@dataclass
+class RunData:
+    dir: Path
+    task: str
+    variant: str
+    algo: str
+    seed: int
+    pipeline: str
+    columns: dict = field(default_factory=dict)  # metric -> (steps, values) float arrays, NaN rows dropped
+    done: dict | None = None
+    command: list | None = None
+
+    def series(self, key: str) -> tuple[np.ndarray, np.ndarray]:
+        return self.columns.get(key, (np.zeros(0), np.zeros(0)))
+
+    def last(self, key: str) -> float:
+        s, v = self.series(key)
+        return float(v[-1]) if len(v) else math.nan
+
+    def last_step(self) -> int:
+        return max((int(s[-1]) for s, _ in self.columns.values() if len(s)), default=0)
+
+    def wall_seconds(self) -> float:
+        if self.done and "wall_seconds" in self.done:
+            return float(self.done["wall_seconds"])
+        _, t = self.series("wall_time")
+        return float(t[-1] - t[0]) if len(t) > 1 else math.nan
+
+    def first_success_step(self) -> float:
+        """Env steps until the goal was first reached (a training episode or an evaluation)."""
+        hits = []
+        for key in ("episode/success", "eval/success"):
+            s, v = self.series(key)
+            idx = np.nonzero(v > 0)[0]
+            if len(idx):
+                if key == "episode/success":  # logged at the episode's end: subtract its remaining steps
+                    ls, lv = self.series("episode/length")
+                    _, ttg = self.series("episode/time_to_goal")
+                    i = idx[0]
+                    if len(lv) > i and len(ttg) > i and math.isfinite(ttg[i]):
+                        hits.append(float(s[i] - lv[i] + ttg[i]))
+                        continue
+                hits.append(float(s[idx[0]]))
+        return min(hits) if hits else math.nan
+
+
+def read_metrics(path: Path) -> dict:
+    """metrics.csv -> {column: (steps, values)} keeping only the rows where the column is finite."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    cols: dict[str, tuple[list, list]] = defaultdict(lambda: ([], []))
+    for r in rows:
+        step = float(r["step"])
+        for k, v in r.items():
+            if k == "step" or v in ("", None):
+                continue
+            try:
+                x = float(v)
+            except ValueError:
+                continue
+            if k.endswith("time_to_goal") or math.isfinite(x):  # keep NaN time-to-goal rows (not reached)
+                cols[k][0].append(step)
+                cols[k][1].append(x)
+    return {k: (np.asarray(s), np.asarray(v)) for k, (s, v) in cols.items()}
+
+
+def load_run(run_dir: Path, pipeline: str | None = None) -> RunData | None:
+    """A run directory of the harness (run_info.json) or of the trainer node (checkpoint config)."""
+    run_dir = Path(run_dir)
+    if not (run_dir / "metrics.csv").is_file():
+        return None
+    info_path = run_dir / "run_info.json"
+    if info_path.is_file():
+        info = read_json(info_path)
+        task, variant, algo, seed = info["task"], info["variant"], info["algo"], int(info["seed"])
+        pipe, command = info.get("pipeline", "in-process"), info.get("command")
+    else:  # e.g. the trainer node: its checkpoint holds the resolved config
+        cfg = run_config(run_dir)
+        if cfg is None:
+            return None
+        task, algo, seed = cfg["task"], cfg["algo"], int(cfg["seed"])
+        variant, pipe, command = algo, PIPELINE_GRAPH, None
+    done = read_json(run_dir / DONE_NAME) if (run_dir / DONE_NAME).is_file() else None
+    return RunData(run_dir, task, variant, algo, seed, pipeline or pipe, read_metrics(run_dir / "metrics.csv"),
+                   done, command)
+
+
+def run_config(run_dir: Path) -> dict | None:
+    from skill_critic_ros.core.io import safe_torch_load
+
+    ckpt = Path(run_dir) / "checkpoint.pt"
+    return safe_torch_load(ckpt).get("config") if ckpt.is_file() else None
+
+
+def find_runs(exp_dir: Path) -> list[RunData]:
+    runs = []
+    for metrics in sorted(exp_dir.glob("*/*/metrics.csv")):
+        r = load_run(metrics.parent)
+        if r is not None:
+            runs.append(r)
+    return runs
+
+
+def group(runs: Sequence[RunData]) -> dict[tuple[str, str, str], list[RunData]]:
+    """(task, variant, pipeline) -> runs over seeds."""
+    out: dict = defaultdict(list)
+    for r in runs:
+        out[(r.task, r.variant, r.pipeline)].append(r)
+    return {k: sorted(v, key=lambda r: r.seed) for k, v in sorted(out.items())}
+
+
+def label(variant: str, pipeline: str = "in-process") -> str:
+    base = LABELS.get(variant, variant)
+    return base if pipeline == "in-process" else f"{base} [{pipeline}]"
+
+
+# ----------------------------------------------------------------------------------------------------
+# Learning curves
+# ----------------------------------------------------------------------------------------------------
+def seed_band(runs: Sequence[RunData], key: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(steps, mean, min, max) over seeds at each logged step (finite values only)."""
+    at: dict[float, list[float]] = defaultdict(list)
+    for r in runs:
+        for s, v in zip(*r.series(key)):
+            if math.isfinite(v):
+                at[float(s)].append(float(v))
+    steps = np.array(sorted(at))
+    vals = [at[s] for s in steps]
+    return (steps, np.array([np.mean(v) for v in vals]), np.array([np.min(v) for v in vals]),
+            np.array([np.max(v) for v in vals]))
+
+
+CURVE_PANELS = (("eval/return", "evaluation return"), ("eval/time_to_goal", "evaluation time to goal (steps)"),
+                ("episode/return", "training episode return"))
+
+
+def plot_curves(groups: dict, task: str, path: Path, title: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(CURVE_PANELS), figsize=(5.2 * len(CURVE_PANELS), 3.8))
+    for ax, (key, name) in zip(axes, CURVE_PANELS):
+        for (t, variant, pipe), runs in groups.items():
+            if t != task:
+                continue
+            steps, mean, lo, hi = seed_band(runs, key)
+            if not len(steps):
+                ax.plot([], [], label=f"{label(variant, pipe)} (never)")
+                continue
+            (line,) = ax.plot(steps, mean, "-o", ms=3, lw=1.5, label=f"{label(variant, pipe)} (n={len(runs)})")
+            ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+        ax.set_xlabel("env steps")
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3)
+        if key == "eval/time_to_goal":
+            ax.set_title("only evaluations that reached the goal", fontsize=8)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"{title}: {task} (mean over seeds, shaded min-max)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# ----------------------------------------------------------------------------------------------------
+# Trajectories of the final policies
+# ----------------------------------------------------------------------------------------------------
+def final_policy_trajectory(run_dir: Path) -> tuple[np.ndarray, float]:
+    """Deterministic rollout of the final policy of a run from evaluation episode 0: (xy (T+1, 2), return)."""
+    import torch
+
+    from skill_critic_ros.core.algo import Agent, AlgoConfig
+    from skill_critic_ros.core.io import safe_torch_load
+    from skill_critic_ros.core.runner import eval_episode_seed, load_skill_model, make_task_env
+
+    torch.set_num_threads(1)
+    state = safe_torch_load(Path(run_dir) / "checkpoint.pt")
+    cfg = AlgoConfig.from_params(state["config"])
+    env = make_task_env(cfg)
+    agent = Agent.build(cfg, env.spec, load_skill_model(cfg, env.spec), cfg.seed)
+    agent.load_state_dict(state["learner"]["agent"])  # the learner's newest weights, as evaluate() uses
+    obs, _ = env.reset(seed=eval_episode_seed(cfg.seed, 0))
+    xy, ret, k, z = [obs[:2].copy()], 0.0, 0, np.zeros(0, np.float32)
+    while True:
+        if agent.hierarchical and k == 0:
+            z = agent.select_skill(obs, deterministic=True)
+        obs, r, terminated, truncated, _ = env.step(agent.act(obs, z, k, deterministic=True))
+        xy.append(obs[:2].copy())
+        ret += float(r)
+        k = (k + 1) % agent.H
+        if terminated or truncated:
+            env.close()
+            return np.asarray(xy), ret
+
+
+def plot_trajectories(groups: dict, task: str, variants: Sequence[str], out_dir: Path) -> list[Path]:
+    from sim_bridge.maze.layout import builtin_layout, builtin_layout_names
+    from sim_bridge.maze.plot import plot_layout
+
+    if task not in builtin_layout_names():
+        return []
+    layout = builtin_layout(task)
+    by_seed: dict[int, list[tuple[str, RunData]]] = defaultdict(list)
+    for (t, variant, pipe), runs in groups.items():
+        if t == task and variant in variants:
+            for r in runs:
+                if (r.dir / "checkpoint.pt").is_file():
+                    by_seed[r.seed].append((label(variant, pipe), r))
+    paths = []
+    for seed, items in sorted(by_seed.items()):
+        trajs, labels = [], []
+        for name, r in sorted(items, key=lambda x: variants.index(x[1].variant) if x[1].variant in variants else 0):
+            xy, ret = final_policy_trajectory(r.dir)
+            trajs.append(xy)
+            labels.append(f"{name}, return {ret:.0f}")
+        paths.append(plot_layout(layout, trajs, labels, out_dir / f"trajectories_{task}_s{seed}.png",
+                                 title=f"{task}: final deterministic policies, seed {seed}"))
+    return paths
+
+
+# ----------------------------------------------------------------------------------------------------
+# Table
+# ----------------------------------------------------------------------------------------------------
+def mean_std(values: Sequence[float], fmt: str = "{:.1f}") -> str:
+    v = [x for x in values if math.isfinite(x)]
+    if not v:
+        return "-"
+    return fmt.format(np.mean(v)) + (f" ± {fmt.format(np.std(v))}" if len(v) > 1 else "")
+
+
+def summarize(runs: Sequence[RunData]) -> dict[str, str]:
+    """One table row: means (± std) over seeds of the final evaluation and of the run statistics."""
+    n = len(runs)
+    ttg = [r.last("eval/time_to_goal") for r in runs]
+    first = [r.first_success_step() for r in runs]
+    reached = [x for x in first if math.isfinite(x)]
+    steps = sorted({r.last_step() for r in runs})
+    train_last = []
+    for r in runs:
+        _, v = r.series("episode/return")
+        if len(v):
+            train_last.append(float(np.mean(v[-5:])))
+    return {
+        "seeds": ",".join(str(r.seed) for r in runs),
+        "env steps": "/".join(str(s) for s in steps),
+        "final eval return": mean_std([r.last("eval/return") for r in runs]),
+        "final eval success": mean_std([r.last("eval/success") for r in runs], "{:.2f}"),
+        "eval time to goal": (mean_std(ttg, "{:.0f}") + f" ({sum(math.isfinite(x) for x in ttg)}/{n})"),
+        "train return (last 5 ep.)": mean_std(train_last),
+        "steps to first success": (f"{np.median(reached):.0f} median ({len(reached)}/{n})" if reached
+                                   else f"never (0/{n})"),
+        "wall-clock per run": fmt_time(float(np.nanmean([r.wall_seconds() for r in runs]))),
+    }
+
+
+def machine() -> str:
+    model = platform.processor() or "unknown CPU"
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
+        m = re.search(r"^Model name:\s*(.+)$", out, re.M)
+        model = m.group(1).strip() if m else model
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return f"{model}, {os.cpu_count()} cores (shared with other work), {platform.system()} {platform.release()}"
+
+
+def results_markdown(groups: dict, experiment: str, budget: str, budget_def: dict | None, figures: list[Path],
+                     md_dir: Path) -> str:
+    cols = ["task", "variant", "pipeline", "seeds", "env steps", "final eval return", "final eval success",
+            "eval time to goal", "train return (last 5 ep.)", "steps to first success", "wall-clock per run"]
+    lines = [f"Machine: {machine()}.", ""]
+    if budget_def:
+        lines += [f"Budget `{budget}`: `{json.dumps(budget_def, sort_keys=True)}`", ""]
+    lines += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for (task, variant, pipe), runs in groups.items():
+        row = {"task": task, "variant": label(variant), "pipeline": pipe, **summarize(runs)}
+        lines.append("| " + " | ".join(row[c] for c in cols) + " |")
+    lines += ["", "Final eval = the last deterministic evaluation (the run's final policies, "
+              "`eval_episodes` fixed episodes); success = fraction of those episodes that reached the goal; "
+              "time to goal = first step within the goal radius, over the evaluations that reached it "
+              "(k/n seeds); steps to first success = env steps until any training episode or evaluation first "
+              "reached the goal; ± = std over seeds.", ""]
+    if figures:
+        lines += ["Figures:", ""] + [f"- `{os.path.relpath(p, md_dir)}`" for p in figures] + [""]
+    commands = [r.command for runs in groups.values() for r in runs if r.command]
+    if commands:
+        lines += ["Example run command (one per run; all in each run's `run_info.json`):", "", "```",
+                  " ".join(str(c) for c in commands[0]), "```"]
+    return "\n".join(lines)
+
+
+def replace_section(md_path: Path, key: str, body: str, heading: str) -> None:
+    """Write ``body`` between this key's begin/end markers in ``md_path`` (appending them if absent)."""
+    begin, end = f"<!-- report:{key} begin -->", f"<!-- report:{key} end -->"
+    text = md_path.read_text() if md_path.is_file() else "# Benchmarks\n"
+    block = f"{begin}\n{body}\n{end}"
+    if begin in text and end in text:
+        text = text[: text.index(begin)] + block + text[text.index(end) + len(end):]
+    else:
+        text = text.rstrip("\n") + f"\n\n{heading}\n\n{block}\n"
+    tmp = md_path.with_name(md_path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, md_path)
+
+
+# ----------------------------------------------------------------------------------------------------
+# CLI
+# ----------------------------------------------------------------------------------------------------
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="benchmarks/report.py", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--experiment", default="main", help="experiment name or YAML path (default main)")
+    ap.add_argument("--budget", default="pilot")
+    ap.add_argument("--root", default=str(DEFAULT_RUNS_ROOT))
+    ap.add_argument("--out", help="figure/table folder (default benchmarks/results/<experiment>-<budget>)")
+    ap.add_argument("--extra-run", action="append", default=[], metavar="DIR",
+                    help="another run dir with metrics.csv (e.g. the trainer node's), labelled --extra-pipeline")
+    ap.add_argument("--extra-pipeline", default=PIPELINE_GRAPH)
+    ap.add_argument("--trajectory-variants", nargs="+",
+                    help="variants whose final policies are drawn (default: spirl skill_critic for main, all else)")
+    ap.add_argument("--no-trajectories", action="store_true")
+    ap.add_argument("--benchmarks-md", default=str(ROOT / "BENCHMARKS.md"))
+    ap.add_argument("--no-md", action="store_true", help="do not touch BENCHMARKS.md")
+    args = ap.parse_args(argv)
+
+    from benchmarks.experiments import DefinitionError, load_experiment
+
+    try:
+        exp = load_experiment(args.experiment)
+        name, budget_def = exp.name, exp.budgets.get(args.budget)
+    except DefinitionError:
+        name, budget_def = Path(args.experiment).stem, None
+    exp_dir = Path(args.root).resolve() / name / args.budget
+    runs = find_runs(exp_dir) + [r for d in args.extra_run if (r := load_run(Path(d), args.extra_pipeline))]
+    if not runs:
+        print(f"report: no runs with metrics.csv under {exp_dir}", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else ROOT / "benchmarks" / "results" / f"{name}-{args.budget}"
+    groups = group(runs)
+    tasks = sorted({t for t, _, _ in groups})
+    figures = [plot_curves(groups, t, out / f"curves_{t}.png", f"{name} ({args.budget})") for t in tasks]
+    if not args.no_trajectories:
+        variants = args.trajectory_variants or (
+            list(TRAJECTORY_VARIANTS) if name == "main" else sorted({v for _, v, _ in groups}))
+        for t in tasks:
+            figures += plot_trajectories(groups, t, variants, out)
+    md_path = Path(args.benchmarks_md)
+    body = results_markdown(groups, name, args.budget, budget_def, figures, md_path.parent)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.md").write_text(body + "\n")
+    if not args.no_md:
+        replace_section(md_path, f"{name}:{args.budget}", body, f"## Results: {name}, budget {args.budget}")
+    print(body)
+    for p in figures:
+        print(f"wrote {p}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

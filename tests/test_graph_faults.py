@@ -1,0 +1,336 @@
+"""Faults in the running node graph (sim_bridge, skill_selector, ll_policy, trainer as separate processes).
+
+- malformed, non-finite and stale messages on every input topic of every node: counted, no crash, the
+  run is unaffected (``step_permit`` has no malformed form on the wire: every UInt64 is a valid permit);
+- the simulation reset in the middle of a skill: the skill restarts with the episode;
+- a policy node killed and restarted gets the newest weights at once (TRANSIENT_LOCAL);
+- the trainer killed (SIGKILL) and restarted mid-run resumes from its last checkpoint, while the policy
+  nodes keep acting (non-gated) / while the gate holds the simulation (gated).
+
+The graph is started as ``skill_critic_bringup train`` starts it (bringup.make_plan), tiny networks.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+import torch
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Int64, String
+
+from graph_helpers import Peer, write_tiny_skills
+from msgs_py import action as action_msg
+from msgs_py import qos, topics
+from msgs_py import reset as reset_msg
+from msgs_py import skill as skill_msg
+from msgs_py import state as state_msg
+from msgs_py import weights as weights_msg
+from sim_bridge import make_env
+from skill_critic_ros import bringup
+from skill_critic_ros.core.io import safe_torch_load
+from skill_critic_ros.procman import ProcessGroup, ProcSpec
+
+TASK = "diagonal_maze"
+TINY = ("learning_starts:=50", "hl_warmup_steps:=150", "batch_size_hl:=16", "batch_size_ll:=16",
+        "critic_hidden:=[32, 32]", "eval_interval:=0", "eval_episodes:=1", "tensorboard:=false",
+        "max_episode_steps:=200", "progress_interval_s:=0.0", "metrics_period:=0.2")
+NODES = ("sim_bridge", "skill_selector", "ll_policy", "trainer")
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return make_env(TASK).spec
+
+
+@pytest.fixture(scope="module")
+def skills(tmp_path_factory, spec):
+    return write_tiny_skills(tmp_path_factory.mktemp("skills") / "skills.pt", spec)  # H = 4, nz = 3
+
+
+@pytest.fixture(scope="module")
+def skills_h10(tmp_path_factory, spec):
+    """A tiny Stage 1 model with H = 10, so a reset lands inside a skill whatever the message timing."""
+    from skill_critic_ros.core.skills import SkillModel, SkillModelConfig, save_skill_checkpoint
+
+    torch.manual_seed(0)
+    cfg = SkillModelConfig.from_spec(spec, H=10, nz=3, encoder_hidden=16, decoder_hidden=(32, 32),
+                                     prior_hidden=(32, 32))
+    path = tmp_path_factory.mktemp("skills10") / "skills.pt"
+    save_skill_checkpoint(path, SkillModel(cfg).eval(), {"env_spec": spec.to_dict()})
+    return path
+
+
+class Graph:
+    """The four nodes of ``skill_critic_bringup train`` as children of the test (their logs under tmp)."""
+
+    def __init__(self, tmp_path, skills, *params: str, tweak=None) -> None:
+        argv = ["train", "--task", TASK, "--log-dir", str(tmp_path / "logs"), "-p", f"skill_checkpoint:={skills}",
+                "-p", f"run_dir:={tmp_path / 'run'}"]
+        for p in (*TINY, *params):
+            argv += ["-p", p]
+        self.plan = bringup.make_plan(bringup.parse_args(argv))
+        if tweak is not None:
+            tweak(self.plan)
+        self.run_dir = tmp_path / "run"
+        self.group = ProcessGroup(out=None, keep_lines=20000)
+
+    def start(self) -> None:
+        for n in self.plan.nodes:
+            self.group.start(ProcSpec(n.name, n.argv(self.plan.files, self.plan.namespace),
+                                      log_path=self.plan.log_dir / f"{n.name}.log"))
+
+    def check_alive(self, *names: str) -> bool:
+        for n in names or tuple(self.group.procs):
+            rc = self.group.procs[n].popen.poll()
+            if rc is not None:
+                raise AssertionError(f"{n} exited with {rc}:\n{self.group.output(n)[-4000:]}")
+        return False
+
+    def wait_trainer_done(self, peer: Peer, timeout: float) -> None:
+        t = self.group.procs["trainer"].popen
+
+        def done() -> bool:
+            self.check_alive(*(n for n in self.group.procs if n != "trainer"))
+            return t.poll() is not None
+
+        peer.spin_until(done, timeout, "the trainer to finish")
+        assert t.returncode == 0, self.group.output("trainer")[-4000:]
+
+    def stop(self) -> dict[str, int]:
+        return self.group.stop_all(timeout=20)
+
+    def final(self, name: str) -> dict[str, float]:
+        """The counters of the node's shutdown summary (its last 'shutting down:' line)."""
+        line = next(ln for ln in reversed(self.group.output(name).splitlines()) if "shutting down: " in ln)
+        return {k: float(v) for k, v in (kv.split("=") for kv in line.split("shutting down: ", 1)[1].split(", "))}
+
+
+@pytest.fixture
+def peer():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    p = Peer("fault_peer", ctx)
+    p.reset_pub = p.node.create_publisher(Int64, topics.RESET, qos.RESET)
+    yield p
+    p.close()
+    rclpy.try_shutdown(context=ctx)
+
+
+# ------------------------------------------------------------------------------ bad messages ---
+def _bad_joint_state(msg, index: int, value: float):
+    """A copy of a labelled-vector message with one value replaced (e.g. NaN)."""
+    out = JointState()
+    out.header = msg.header
+    out.name = list(msg.name)
+    pos = list(msg.position)
+    pos[index] = value
+    out.position = pos
+    return out
+
+
+def test_malformed_non_finite_and_stale_messages_on_every_input_are_counted(tmp_path, skills, spec, peer):
+    total = 1200
+    g = Graph(tmp_path, skills, f"total_steps:={total}")
+    peer.listen("state")
+    peer.pub["env_spec"].publish(String(data="{not json"))  # latched: every node that starts gets it too
+    g.start()
+    injected = []
+
+    def inject(s) -> None:
+        if injected or s.tick < 150 or s.done:
+            return
+        injected.append(s.tick)
+        good = state_msg.encode(s.tick, s.episode, s.step, s.obs, spec.obs_labels)
+        wrong_tag = state_msg.encode(s.tick, s.episode, s.step, s.obs, spec.obs_labels)
+        wrong_tag.header.frame_id = "skill_critic_ros.state/0"
+        for m in (wrong_tag, _bad_joint_state(good, 7 + 3, math.nan), _bad_joint_state(good, 4, math.inf),
+                  state_msg.encode(5, 0, 5, s.obs, spec.obs_labels)):  # ..., a stale state (tick 5)
+            peer.pub["state"].publish(m)
+        act = action_msg.encode(s.tick, s.episode, [0.1, 0.2])
+        for m in (action_msg.encode(s.tick, s.episode, [0.1, 0.2, 0.3]), _bad_joint_state(act, 2, math.nan),
+                  action_msg.encode(5, 0, [0.1, 0.2])):  # wrong size, NaN, stale
+            peer.pub["action"].publish(m)
+        sk = skill_msg.encode(s.tick, s.episode, 4, [0.1, 0.2, 0.3])
+        for m in (skill_msg.encode(s.tick, s.episode, 4, [0.1, 0.2]), _bad_joint_state(sk, 3, math.inf),
+                  skill_msg.encode(4, 0, 4, [0.1, 0.2, 0.3])):  # wrong nz, inf, stale
+            peer.pub["skill"].publish(m)
+        for pol in ("hl", "ll"):
+            other = "ll" if pol == "hl" else "hl"
+            good_payload = weights_msg.state_dict_to_bytes({"x": torch.zeros(1)})
+            for m in (weights_msg.encode(pol, 10**6, b"not a torch file"),  # undecodable payload
+                      weights_msg.encode(other, 10**6, good_payload)):       # the other policy's label
+                peer.pub[pol].publish(m)
+        peer.reset_pub.publish(Int64(data=-5))  # neither a seed nor -1
+
+    peer.on_state = inject
+    try:
+        g.wait_trainer_done(peer, 120)
+    finally:
+        codes = g.stop()
+    assert injected and codes == {n: 0 for n in NODES}
+    sim, sel, ll, tr = (g.final(n) for n in NODES)
+    # sim_bridge: action and reset
+    assert (sim["sim/dropped/action/malformed"], sim["sim/dropped/action/stale"]) == (2, 1)
+    assert sim["sim/dropped/reset/malformed"] == 1 and sim["sim/reset_requests"] == 0
+    # skill_selector: state, policy_weights/hl, env_spec
+    assert (sel["skill_selector/dropped/state/malformed"], sel["skill_selector/dropped/state/stale"]) == (3, 1)
+    assert sel["skill_selector/dropped/policy_weights/hl/malformed"] == 2
+    assert sel["skill_selector/dropped/env_spec/malformed"] == 1
+    # ll_policy: state, skill, policy_weights/ll, env_spec
+    assert (ll["ll_policy/dropped/state/malformed"], ll["ll_policy/dropped/state/stale"]) == (3, 1)
+    assert (ll["ll_policy/dropped/skill/malformed"], ll["ll_policy/dropped/skill/stale"]) == (2, 1)
+    assert ll["ll_policy/dropped/policy_weights/ll/malformed"] == 2
+    assert ll["ll_policy/dropped/env_spec/malformed"] == 1
+    # trainer: state, action, skill, env_spec
+    for topic, stale in (("state", 1), ("action", 1), ("skill", 1)):
+        assert tr[f"train/dropped/{topic}/malformed"] == (3 if topic == "state" else 2), topic
+        assert tr[f"train/dropped/{topic}/stale"] == stale, topic
+    assert tr["train/dropped/env_spec/malformed"] == 1
+    # and nothing else changed: every env step is a transition, acted on by the policies, no timeouts
+    assert tr["train/env_steps"] == total and tr["train/transitions/ll"] == total
+    assert sim["sim/action_timeouts"] == 0 and ll["ll_policy/actions_published"] == sim["sim/actions_applied"]
+
+
+# ------------------------------------------------------------------------- reset mid-skill ---
+def test_a_reset_inside_a_skill_restarts_the_skill_with_the_episode(tmp_path, skills_h10, peer):
+    H, total = 10, 500
+    g = Graph(tmp_path, skills_h10, f"total_steps:={total}", "checkpoint_replay:=true")
+    peer.listen("state", "skill")
+    sent = []
+
+    def reset_mid_skill(s) -> None:
+        if not sent and s.episode == 0 and s.step == 23:  # k = 3 of the skill that started at step 20
+            sent.append(s.tick)
+            peer.reset_pub.publish(reset_msg.encode(7))
+
+    peer.on_state = reset_mid_skill
+    g.start()
+    try:
+        g.wait_trainer_done(peer, 120)
+        peer.spin_for_messages()
+    finally:
+        codes = g.stop()
+    assert sent and codes == {n: 0 for n in NODES}
+    states = peer.states
+    first = next(s for s in states if s.episode == 1)
+    last = next(s for s in states if s.tick == first.tick - 1)
+    assert first.step == 0 and first.seed == 7 and not last.done  # abandoned, no terminal state
+    assert 23 <= last.step < 30  # the reset took effect inside the skill of steps 20..29
+    ep0_skills = [sk.tick for sk in peer.skills if sk.episode == 0]
+    assert ep0_skills == [states[0].tick + H * i for i in range(3)]  # steps 0, 10, 20 -- none after the reset
+    new = next(sk for sk in peer.skills if sk.episode == 1)
+    assert new.tick == first.tick  # the next skill starts at step 0 of the new episode
+    tr = g.final("trainer")
+    assert tr["train/episodes_abandoned"] == 1
+    # the stored LL transitions: none joins the abandoned state with the new episode; the new episode's first
+    # transition acts with k = 0 on the new skill
+    data = safe_torch_load(g.run_dir / "checkpoint.pt")["learner"]["replay_ll"]["data"]
+    obs, nxt, z, k = (data[c].numpy() for c in ("obs", "next_obs", "z", "k"))
+    assert not any(np.array_equal(o, last.obs) and np.array_equal(n, first.obs) for o, n in zip(obs, nxt))
+    (i,) = [j for j in range(len(obs)) if np.array_equal(obs[j], first.obs)]
+    assert k[i] == 0 and np.array_equal(z[i], new.z)
+    assert tr["train/transitions/ll"] == total  # every env step, the abandoned one included (s_t, a_t, s_t+1 of ep 0)
+
+
+# ----------------------------------------------------------------------- policy node restart ---
+def test_a_restarted_policy_node_gets_the_newest_weights_at_once(tmp_path, skills, peer):
+    """ll_policy is killed right after a weight sync and restarted: it acts again before the trainer has
+    published anything newer, so the weights it acts with came from the latched topic."""
+    g = Graph(tmp_path, skills, "total_steps:=1500", "sim_bridge.action_timeout:=0.3")
+    got: list[tuple[float, weights_msg.Weights]] = []
+    peer.node.create_subscription(type(weights_msg.encode("ll", 0, b"x")), topics.policy_weights("ll"),
+                                  lambda m: got.append((time.monotonic(), weights_msg.decode(m, "ll"))),
+                                  qos.POLICY_WEIGHTS)
+    peer.listen("action")
+    g.start()
+    try:
+        peer.spin_until(lambda: g.check_alive() or any(w.version >= 3 for _, w in got), 90, "weights version 3")
+        version = max(w.version for _, w in got)
+        g.group.kill("ll_policy")
+        killed_at = time.monotonic()
+        n_actions = len(peer.actions)
+        mark = g.group.line_count("ll_policy")
+        g.group.restart("ll_policy")
+        assert g.group.wait_for_line("ll_policy", lambda ln: "/ll_policy up" in ln, 60, after=mark)
+        peer.spin_until(lambda: g.check_alive() or len(peer.actions) > n_actions, 60, "an action of the new ll_policy")
+        first_action_at = time.monotonic()
+        newer = [t for t, w in got if w.version > version]
+        g.wait_trainer_done(peer, 120)
+    finally:
+        codes = g.stop()
+    assert codes == {n: 0 for n in NODES}
+    # acted before any newer weights existed (or no newer ones came at all before that action)
+    assert not newer or min(newer) > first_action_at, (version, newer, killed_at, first_action_at)
+    ll = g.final("ll_policy")
+    assert ll["ll_policy/weights_version"] == g.final("trainer")["train/weights_version"]
+    assert ll["ll_policy/no_weights"] == 0 and ll["ll_policy/actions_published"] > 0
+
+
+# ------------------------------------------------------------------------------ trainer restart ---
+def _kill_and_restart_trainer(g: Graph, peer: Peer, checkpoint_at: int) -> tuple[int, int]:
+    """SIGKILL the trainer once its checkpoint exists, count actions for 3 s, restart it (resume: true).
+    Returns (actions seen while it was dead, env steps in the checkpoint it resumes from)."""
+    ckpt = g.run_dir / "checkpoint.pt"
+    peer.spin_until(lambda: g.check_alive() or ckpt.is_file(), 90, "the first checkpoint")
+    peer.spin_for_messages()
+    g.group.kill("trainer")
+    resumed_from = int(safe_torch_load(ckpt)["env_steps"])
+    assert resumed_from == checkpoint_at
+    n0 = len(peer.actions)
+    deadline = time.monotonic() + 3.0
+    while time.monotonic() < deadline:
+        peer.ex.spin_once(timeout_sec=0.05)
+    during = len(peer.actions) - n0
+    mark = g.group.line_count("trainer")
+    g.group.restart("trainer")
+    assert g.group.wait_for_line("trainer", lambda ln: f"resumed at env step {checkpoint_at}" in ln, 60, after=mark)
+    return during, resumed_from
+
+
+@pytest.mark.xfail(strict=True, reason="trainer node: after a gap of more than TickJoiner.max_ahead (64) ticks "
+                   "every later state is refused as 'mismatched' (compared with the newest *buffered* state), so a "
+                   "trainer that restarts behind a non-gated simulation advances one tick per join_timeout")
+def test_trainer_restart_non_gated_resumes_while_the_policies_keep_acting(tmp_path, skills, peer):
+    def non_gated(plan) -> None:  # the simulation free-runs at 200 ticks/s; the policies act with what they hold
+        plan.node("sim_bridge").params.update(step_gate=False, mode="free_run", free_run_rate=200.0)
+        for n in ("skill_selector", "ll_policy"):
+            plan.node(n).params["mode"] = "free_run"
+
+    total = 1500
+    g = Graph(tmp_path, skills, f"total_steps:={total}", "checkpoint_interval:=300", "resume:=true", tweak=non_gated)
+    peer.listen("action")
+    g.start()
+    try:
+        during, resumed_from = _kill_and_restart_trainer(g, peer, 300)
+        g.wait_trainer_done(peer, 60)
+    finally:
+        codes = g.stop()
+    assert during >= 300  # ~200 actions/s while the trainer was dead
+    assert codes == {n: 0 for n in NODES}
+    assert int(safe_torch_load(g.run_dir / "checkpoint.pt")["env_steps"]) == total
+    ll = g.final("ll_policy")
+    assert ll["ll_policy/weights_version"] == g.final("trainer")["train/weights_version"]
+
+
+@pytest.mark.xfail(strict=True, reason="trainer node: a restarted trainer grants step_permit from tick -1 "
+                   "(PERMIT_WINDOW ahead of nothing) while sim_bridge is held at the old trainer's higher permit, "
+                   "so the gated graph never moves again")
+def test_trainer_restart_gated_holds_the_sim_then_resumes(tmp_path, skills, peer):
+    """With the gate, the simulation holds at the dead trainer's last permit (no ticks, no timeouts, the
+    policies idle) until the restarted trainer grants more."""
+    total = 1500
+    g = Graph(tmp_path, skills, f"total_steps:={total}", "checkpoint_interval:=300", "resume:=true")
+    peer.listen("action")
+    g.start()
+    try:
+        during, _ = _kill_and_restart_trainer(g, peer, 300)
+        g.wait_trainer_done(peer, 60)
+    finally:
+        codes = g.stop()
+    assert during <= 8  # at most the permit window that was granted before the kill
+    assert codes == {n: 0 for n in NODES}
+    assert int(safe_torch_load(g.run_dir / "checkpoint.pt")["env_steps"]) == total
+    assert g.final("sim_bridge")["sim/action_timeouts"] == 0
