@@ -457,37 +457,55 @@ def plan_runs(exp: Experiment, budget: Budget, root: Path, seeds: Sequence[int] 
 
 def run_experiment(stage1: Stage1, runs: list[Run], workers: int, progress_interval_s: float = 30.0,
                    write: Callable[[str], None] = print) -> list[Outcome]:
-    """Stage 1 (once), then every run in a pool of ``workers``; a progress line every interval."""
-    if not stage1.ensure(write):
-        return [Outcome(r, "failed", detail="stage 1 failed") for r in runs]
+    """Stage 1 (once), then every run in a pool of ``workers``; a progress line every interval.
+
+    SIGINT (Ctrl-C) and SIGTERM set a stop flag: the workers stop their children (SIGINT to the child's
+    process group, SIGKILL after a deadline) and start no new run. Installing a handler (rather than
+    inheriting an ignored SIGINT, as background jobs do) also gives every child the default SIGINT
+    disposition, so the train CLI sees KeyboardInterrupt.
+    """
     stop = threading.Event()
+    previous = {}
+    if threading.current_thread() is threading.main_thread():  # signal handlers only work there
+        previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return _run_all(stage1, runs, workers, progress_interval_s, write, stop)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _run_all(stage1: Stage1, runs: list[Run], workers: int, progress_interval_s: float,
+             write: Callable[[str], None], stop: threading.Event) -> list[Outcome]:
+    if not stage1.ensure(write):
+        status = "interrupted" if stop.is_set() else "failed"
+        return [Outcome(r, status, detail="stage 1 did not finish") for r in runs]
+    if stop.is_set():
+        return [Outcome(r, "interrupted") for r in runs]
     running: dict[str, subprocess.Popen] = {}
     total_steps = sum(r.total_steps for r in runs)
     start_steps = sum(r.total_steps if r.done() else min(r.logged_step(), r.total_steps) for r in runs)
     todo = [r for r in runs if r.done() is None]
     write(f"[{runs[0].experiment} {runs[0].budget.name}] {len(runs)} runs, {len(runs) - len(todo)} already done, "
           f"{len(todo)} to run on {workers} workers; {total_steps} env steps in all")
-    outcomes: list[Outcome] = []
     t0 = time.time()
-    previous = {}
-    for sig in (signal.SIGTERM,):
-        previous[sig] = signal.signal(sig, lambda *_: stop.set())
     pool = ThreadPoolExecutor(max_workers=max(1, workers))
     futures = [pool.submit(execute, r, stop, running) for r in runs]
+    announced = False
     try:
         last = 0.0
         while not all(f.done() for f in futures):
             time.sleep(0.5)
+            if stop.is_set() and not announced:
+                announced = True
+                write("interrupted: stopping the running trainings (their last checkpoints stay valid)")
             if time.time() - last >= progress_interval_s:
                 last = time.time()
                 write(progress_line(runs, futures, running, start_steps, total_steps, t0))
-    except KeyboardInterrupt:
-        write("interrupted: stopping the running trainings (their last checkpoints stay valid)")
-        stop.set()
     finally:
+        if not all(f.done() for f in futures):  # an exception in this loop: stop the children too
+            stop.set()
         pool.shutdown(wait=True)
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
     outcomes = [f.result() for f in futures]
     write(progress_line(runs, futures, running, start_steps, total_steps, t0))
     return outcomes

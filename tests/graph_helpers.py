@@ -107,6 +107,11 @@ class Peer:
     def spin_until(self, cond: Callable[[], bool], timeout: float, what: str, child: Child | None = None) -> None:
         spin_until(self.ex, cond, timeout, what, child)
 
+    def spin_for_messages(self, n: int = 20) -> None:
+        """Process whatever is already queued (bounded: at most n executor turns of 10 ms)."""
+        for _ in range(n):
+            self.ex.spin_once(timeout_sec=0.01)
+
     def close(self) -> None:
         self.ex.shutdown(timeout_sec=0.0)
         self.node.destroy_node()

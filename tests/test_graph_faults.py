@@ -19,9 +19,10 @@ import pytest
 import rclpy
 import torch
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Int64, String
+from std_msgs.msg import Int64, String, UInt8MultiArray
 
 from graph_helpers import Peer, write_tiny_skills
+from msgs_py import DecodeError
 from msgs_py import action as action_msg
 from msgs_py import qos, topics
 from msgs_py import reset as reset_msg
@@ -77,10 +78,12 @@ class Graph:
         self.run_dir = tmp_path / "run"
         self.group = ProcessGroup(out=None, keep_lines=20000)
 
-    def start(self) -> None:
+    def start(self, *names: str) -> None:
+        """Start the named nodes (default: every node)."""
         for n in self.plan.nodes:
-            self.group.start(ProcSpec(n.name, n.argv(self.plan.files, self.plan.namespace),
-                                      log_path=self.plan.log_dir / f"{n.name}.log"))
+            if not names or n.name in names:
+                self.group.start(ProcSpec(n.name, n.argv(self.plan.files, self.plan.namespace),
+                                          log_path=self.plan.log_dir / f"{n.name}.log"))
 
     def check_alive(self, *names: str) -> bool:
         for n in names or tuple(self.group.procs):
@@ -132,17 +135,43 @@ def _bad_joint_state(msg, index: int, value: float):
 
 
 def test_malformed_non_finite_and_stale_messages_on_every_input_are_counted(tmp_path, skills, spec, peer):
-    total = 1200
+    total = 3000
     g = Graph(tmp_path, skills, f"total_steps:={total}")
-    peer.listen("state")
+
+    def on_state(m) -> None:  # the peer hears its own bad states too: only well-formed ones trigger it
+        try:
+            s = state_msg.decode(m)
+        except DecodeError:
+            return
+        inject(s)
+
+    peer.node.create_subscription(JointState, topics.STATE, on_state, qos.STATE)
     peer.pub["env_spec"].publish(String(data="{not json"))  # latched: every node that starts gets it too
-    g.start()
+    readers = ("skill_selector", "ll_policy", "trainer")
+    g.start(*readers)  # they wait for env_spec: ours (malformed) reaches them before sim_bridge's exists
+    for n in readers:
+        assert g.group.wait_for_line(n, lambda ln: "dropped malformed message on '/env_spec'" in ln, 60), \
+            g.group.output(n)[-3000:]
+    g.start("sim_bridge")
     injected = []
 
+    readers_of = {"state": 3, "action": 2, "skill": 2, "hl": 1, "ll": 1}  # matched subscribers needed first
+
+    def matched() -> bool:
+        return (all(peer.pub[k].get_subscription_count() >= n for k, n in readers_of.items())
+                and peer.reset_pub.get_subscription_count() >= 1)
+
     def inject(s) -> None:
-        if injected or s.tick < 150 or s.done:
+        if s.done or s.tick < 150 or len(injected) == 2 or (injected and s.tick < injected[0] + 20):
+            return
+        if not injected and not matched():
             return
         injected.append(s.tick)
+        if len(injected) == 2:  # the weights topics keep one message (depth 1): the second kind goes later
+            good_payload = weights_msg.state_dict_to_bytes({"x": torch.zeros(1)})
+            for pol, other in (("hl", "ll"), ("ll", "hl")):
+                peer.pub[pol].publish(weights_msg.encode(other, 10**6, good_payload))  # the other policy's label
+            return
         good = state_msg.encode(s.tick, s.episode, s.step, s.obs, spec.obs_labels)
         wrong_tag = state_msg.encode(s.tick, s.episode, s.step, s.obs, spec.obs_labels)
         wrong_tag.header.frame_id = "skill_critic_ros.state/0"
@@ -158,19 +187,14 @@ def test_malformed_non_finite_and_stale_messages_on_every_input_are_counted(tmp_
                   skill_msg.encode(4, 0, 4, [0.1, 0.2, 0.3])):  # wrong nz, inf, stale
             peer.pub["skill"].publish(m)
         for pol in ("hl", "ll"):
-            other = "ll" if pol == "hl" else "hl"
-            good_payload = weights_msg.state_dict_to_bytes({"x": torch.zeros(1)})
-            for m in (weights_msg.encode(pol, 10**6, b"not a torch file"),  # undecodable payload
-                      weights_msg.encode(other, 10**6, good_payload)):       # the other policy's label
-                peer.pub[pol].publish(m)
+            peer.pub[pol].publish(weights_msg.encode(pol, 10**6, b"not a torch file"))  # undecodable payload
         peer.reset_pub.publish(Int64(data=-5))  # neither a seed nor -1
 
-    peer.on_state = inject
     try:
         g.wait_trainer_done(peer, 120)
     finally:
         codes = g.stop()
-    assert injected and codes == {n: 0 for n in NODES}
+    assert len(injected) == 2 and codes == {n: 0 for n in NODES}
     sim, sel, ll, tr = (g.final(n) for n in NODES)
     # sim_bridge: action and reset
     assert (sim["sim/dropped/action/malformed"], sim["sim/dropped/action/stale"]) == (2, 1)
@@ -189,9 +213,13 @@ def test_malformed_non_finite_and_stale_messages_on_every_input_are_counted(tmp_
         assert tr[f"train/dropped/{topic}/malformed"] == (3 if topic == "state" else 2), topic
         assert tr[f"train/dropped/{topic}/stale"] == stale, topic
     assert tr["train/dropped/env_spec/malformed"] == 1
-    # and nothing else changed: every env step is a transition, acted on by the policies, no timeouts
-    assert tr["train/env_steps"] == total and tr["train/transitions/ll"] == total
-    assert sim["sim/action_timeouts"] == 0 and ll["ll_policy/actions_published"] == sim["sim/actions_applied"]
+    # and nothing else changed: the policies acted on every step, no timeouts, the trainer missed no piece
+    # after the injection (it logs every tick it waits for)
+    assert tr["train/env_steps"] == total and sim["sim/action_timeouts"] == 0
+    assert ll["ll_policy/actions_published"] == sim["sim/actions_applied"] == total
+    waited = [int(ln.split("missing piece of tick ")[1].split()[0]) for ln in g.group.output("trainer").splitlines()
+              if "missing piece of tick " in ln]
+    assert all(t < injected[0] for t in waited), waited
 
 
 # ------------------------------------------------------------------------- reset mid-skill ---
@@ -232,7 +260,7 @@ def test_a_reset_inside_a_skill_restarts_the_skill_with_the_episode(tmp_path, sk
     assert not any(np.array_equal(o, last.obs) and np.array_equal(n, first.obs) for o, n in zip(obs, nxt))
     (i,) = [j for j in range(len(obs)) if np.array_equal(obs[j], first.obs)]
     assert k[i] == 0 and np.array_equal(z[i], new.z)
-    assert tr["train/transitions/ll"] == total  # every env step, the abandoned one included (s_t, a_t, s_t+1 of ep 0)
+    assert tr["train/transitions/ll"] == total  # every env step taken is a transition (none from the abandoned state)
 
 
 # ----------------------------------------------------------------------- policy node restart ---
@@ -241,7 +269,7 @@ def test_a_restarted_policy_node_gets_the_newest_weights_at_once(tmp_path, skill
     published anything newer, so the weights it acts with came from the latched topic."""
     g = Graph(tmp_path, skills, "total_steps:=1500", "sim_bridge.action_timeout:=0.3")
     got: list[tuple[float, weights_msg.Weights]] = []
-    peer.node.create_subscription(type(weights_msg.encode("ll", 0, b"x")), topics.policy_weights("ll"),
+    peer.node.create_subscription(UInt8MultiArray, topics.policy_weights("ll"),
                                   lambda m: got.append((time.monotonic(), weights_msg.decode(m, "ll"))),
                                   qos.POLICY_WEIGHTS)
     peer.listen("action")
@@ -305,7 +333,7 @@ def test_trainer_restart_non_gated_resumes_while_the_policies_keep_acting(tmp_pa
     g.start()
     try:
         during, resumed_from = _kill_and_restart_trainer(g, peer, 300)
-        g.wait_trainer_done(peer, 60)
+        g.wait_trainer_done(peer, 30)
     finally:
         codes = g.stop()
     assert during >= 300  # ~200 actions/s while the trainer was dead
@@ -327,7 +355,7 @@ def test_trainer_restart_gated_holds_the_sim_then_resumes(tmp_path, skills, peer
     g.start()
     try:
         during, _ = _kill_and_restart_trainer(g, peer, 300)
-        g.wait_trainer_done(peer, 60)
+        g.wait_trainer_done(peer, 30)
     finally:
         codes = g.stop()
     assert during <= 8  # at most the permit window that was granted before the kill

@@ -1,0 +1,158 @@
+"""The experiment harness (benchmarks/experiments.py) and its report (benchmarks/report.py) end to end.
+
+One tiny experiment (two algorithms, one seed, 300 env steps, tiny networks, 100-step episodes, a
+6-trajectory Stage 1) through the real commands: Stage 1 once, the train CLI as subprocesses, skip on
+re-invocation, continuation of an unfinished run from its checkpoint, and the report's PNGs and table.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks import experiments, report  # noqa: E402
+
+pytestmark = pytest.mark.timeout(240)
+
+TINY = {
+    "name": "tiny",
+    "seeds": [0],
+    "variants": [{"name": "skill_critic", "task": "diagonal_maze", "algo": "skill_critic"},
+                 {"name": "sac", "task": "diagonal_maze", "algo": "sac"}],
+    "budgets": {"tiny": {
+        "collect_demos": {"num_trajectories": 6, "workers": 1, "seed": 0, "max_steps": 300},
+        "pretrain": {"epochs": 1, "steps_per_epoch": 5, "batch_size": 16, "val_windows": 32, "encoder_units": 8,
+                     "decoder_layers": 1, "decoder_units": 16, "prior_layers": 1, "prior_units": 16},
+        "trainer": {"total_steps": 300, "max_episode_steps": 100, "hl_warmup_steps": 100, "learning_starts": 50,
+                    "batch_size_hl": 16, "batch_size_ll": 16, "replay_size_hl": 1000, "replay_size_ll": 1000,
+                    "critic_hidden": [16, 16], "actor_hidden": [16, 16], "eval_interval": 150,
+                    "eval_episodes": 1, "checkpoint_interval": 100, "log_interval": 50, "tensorboard": False,
+                    "progress_interval_s": 0.0},
+    }},
+}
+
+
+def attempts(run_dir: Path) -> list[dict]:
+    return [json.loads(line) for line in (run_dir / "attempts.jsonl").read_text().splitlines()]
+
+
+def last_step(run_dir: Path) -> int:
+    return experiments.last_csv_step(run_dir / "metrics.csv")
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """The tiny experiment, run once at total_steps=200 and then continued to the budget's 300."""
+    tmp = tmp_path_factory.mktemp("experiments")
+    exp_file = tmp / "tiny.yaml"
+    exp_file.write_text(yaml.safe_dump(TINY))
+    root = tmp / "runs"
+    base = ["--budget", "tiny", "--root", str(root)]
+    # an unfinished run: trained (and checkpointed) to step 200 of a 300-step budget
+    rc_partial = experiments.main(["run", str(exp_file), *base, "--workers", "2", "--progress-interval", "1",
+                                   "--set", "total_steps=200"])
+    runs = {name: root / "tiny" / "tiny" / "diagonal_maze" / f"{name}_s0" for name in ("skill_critic", "sac")}
+    partial = {n: (last_step(d), experiments.checkpoint_steps(d / "checkpoint.pt")) for n, d in runs.items()}
+    # the budget's run: must continue from the checkpoints
+    rc_full = experiments.main(["run", str(exp_file), *base, "--workers", "2", "--progress-interval", "1"])
+    return {"tmp": tmp, "exp": exp_file, "root": root, "base": base, "runs": runs, "rc": (rc_partial, rc_full),
+            "partial": partial}
+
+
+def test_runs_finish_with_done_markers_from_one_stage1(tiny):
+    assert tiny["rc"] == (0, 0)
+    stage1 = tiny["root"] / "stage1" / "tiny"
+    assert (stage1 / "pretrain" / "skills.pt").is_file() and (stage1 / "demos.h5").is_file()
+    assert stage1.joinpath("stage1.log").read_text().count("$ ") == 2  # collected and pretrained once
+    for name, d in tiny["runs"].items():
+        done = json.loads((d / "done.json").read_text())
+        assert done["total_steps"] == 300 and done["env_steps"] == 300
+        assert experiments.checkpoint_steps(d / "checkpoint.pt") == 300
+        info = json.loads((d / "run_info.json").read_text())
+        assert info["algo"] == name and info["pipeline"] == "in-process"
+        assert f"skill_checkpoint={stage1 / 'pretrain' / 'skills.pt'}" in info["command"]
+        assert "num_threads=1" in info["command"]
+
+
+def test_unfinished_run_continues_from_its_checkpoint(tiny):
+    for name, d in tiny["runs"].items():
+        assert tiny["partial"][name] == (200, 200)
+        a = attempts(d)
+        assert [x["start"] for x in a] == [0, 200] and all(x["rc"] == 0 for x in a)
+        log = (d / "train.log").read_text()
+        assert "resuming at step 200" in log
+        assert last_step(d) == 300
+        steps = [int(float(line.split(",")[0])) for line in (d / "metrics.csv").read_text().splitlines()[1:]]
+        assert steps == sorted(steps)  # no step logged twice out of order after the resume
+
+
+def test_second_invocation_skips_finished_runs(tiny):
+    before = {n: (d / "done.json").read_text() for n, d in tiny["runs"].items()}
+    rc = experiments.main(["run", str(tiny["exp"]), *tiny["base"], "--workers", "2"])
+    assert rc == 0
+    for name, d in tiny["runs"].items():
+        assert len(attempts(d)) == 2  # no new attempt
+        assert (d / "done.json").read_text() == before[name]
+
+
+def test_run_without_done_marker_is_rerun_and_without_checkpoint_restarts_clean(tiny):
+    d = tiny["runs"]["sac"]
+    (d / "done.json").unlink()
+    (d / "checkpoint.pt").unlink()  # e.g. killed before its first checkpoint: partial metrics must go
+    rc = experiments.main(["run", str(tiny["exp"]), *tiny["base"], "--variants", "sac", "--workers", "1"])
+    assert rc == 0
+    assert attempts(d)[-1]["start"] == 0 and (d / "done.json").is_file()
+    steps = [int(float(line.split(",")[0])) for line in (d / "metrics.csv").read_text().splitlines()[1:]]
+    assert steps == sorted(steps) and steps[-1] == 300
+
+
+def test_definitions_are_checked(tmp_path):
+    bad = dict(TINY, variants=[{"name": "x", "task": "diagonal_maze", "algo": "skill_critic", "set": {"seed": 3}}])
+    f = tmp_path / "bad.yaml"
+    f.write_text(yaml.safe_dump(bad))
+    with pytest.raises(experiments.DefinitionError, match="set by the harness"):
+        experiments.load_experiment(str(f))
+    assert experiments.main(["status", str(f), "--budget", "tiny"]) == 2
+    for name in ("main", "ablations"):  # the shipped definitions load and cover what the paper ran
+        exp = experiments.load_experiment(name)
+        assert len(exp.seeds) >= 3
+        for b in ("pilot", "full"):
+            exp.budget(b)
+    main = experiments.load_experiment("main")
+    assert {(v.task, v.algo) for v in main.variants} == {
+        (t, a) for t in ("diagonal_maze", "curvy_tunnel") for a in experiments.ALGOS}
+
+
+def test_report_writes_curves_trajectories_and_table(tiny):
+    tmp = tiny["tmp"]
+    # a run dir as the trainer node leaves it: metrics.csv + checkpoint (config inside), no harness files
+    graph = tmp / "graph_run"
+    shutil.copytree(tiny["runs"]["skill_critic"], graph)
+    for name in ("run_info.json", "done.json", "attempts.jsonl", "train.log"):
+        (graph / name).unlink()
+    md = tmp / "BENCHMARKS.md"
+    md.write_text("# Benchmarks\n\nintro kept\n")
+    out = tmp / "report"
+    args = ["--experiment", str(tiny["exp"]), "--budget", "tiny", "--root", str(tiny["root"]), "--out", str(out),
+            "--benchmarks-md", str(md), "--extra-run", str(graph)]
+    assert report.main(args) == 0
+    for png in ("curves_diagonal_maze.png", "trajectories_diagonal_maze_s0.png"):
+        assert (out / png).is_file() and (out / png).read_bytes()[:4] == b"\x89PNG"
+    text = md.read_text()
+    assert "intro kept" in text
+    rows = [line for line in text.splitlines() if line.startswith("| diagonal_maze")]
+    assert len(rows) == 3
+    assert any("| SAC | in-process |" in r for r in rows)
+    assert any("| Skill-Critic | in-process |" in r for r in rows)
+    assert any("| Skill-Critic | ros-graph |" in r for r in rows)
+    assert all("| 300 |" in r for r in rows)  # env steps column
+    # re-running replaces the section instead of appending a second one
+    assert report.main(args) == 0
+    assert md.read_text().count("<!-- report:tiny:tiny begin -->") == 1
