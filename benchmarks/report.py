@@ -265,8 +265,9 @@ def plot_trajectories(groups: dict, task: str, variants: Sequence[str], out_dir:
         trajs, labels = [], []
         for name, r in sorted(items, key=lambda x: variants.index(x[1].variant) if x[1].variant in variants else 0):
             xy, ret = final_policy_trajectory(r.dir)
+            closest = float(np.min(np.linalg.norm(xy - layout.cell_to_xy(layout.goal)[None, :2], axis=1)))
             trajs.append(xy)
-            labels.append(f"{name}, return {ret:.0f}")
+            labels.append(f"{name}, return {ret:.0f}, closest {closest:.1f} m to goal")
         paths.append(plot_layout(layout, trajs, labels, out_dir / f"trajectories_{task}_s{seed}.png",
                                  title=f"{task}: final deterministic policies, seed {seed}"))
     return paths
@@ -339,7 +340,7 @@ def results_markdown(groups: dict, experiment: str, budget: str, budget_def: dic
     commands = [r.command for runs in groups.values() for r in runs if r.command]
     if commands:
         lines += ["Example run command (one per run; all in each run's `run_info.json`):", "", "```",
-                  " ".join(str(c) for c in commands[0]), "```"]
+                  " ".join(str(c) for c in commands[0]).replace(str(ROOT) + "/", ""), "```"]
     return "\n".join(lines)
 
 

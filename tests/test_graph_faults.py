@@ -319,8 +319,9 @@ def _kill_and_restart_trainer(g: Graph, peer: Peer, checkpoint_at: int) -> tuple
 
 
 @pytest.mark.xfail(strict=True, reason="trainer node: after a gap of more than TickJoiner.max_ahead (64) ticks "
-                   "every later state is refused as 'mismatched' (compared with the newest *buffered* state), so a "
-                   "trainer that restarts behind a non-gated simulation advances one tick per join_timeout")
+                   "(a restart behind a non-gated simulation, or any stall of the trainer) every later state is "
+                   "refused as 'mismatched' (it is compared with the newest state seen before the gap), so the "
+                   "trainer then advances one tick per join_timeout")
 def test_trainer_restart_non_gated_resumes_while_the_policies_keep_acting(tmp_path, skills, peer):
     def non_gated(plan) -> None:  # the simulation free-runs at 200 ticks/s; the policies act with what they hold
         plan.node("sim_bridge").params.update(step_gate=False, mode="free_run", free_run_rate=200.0)

@@ -127,8 +127,12 @@ def test_lockstep_protocol_every_tick_accounted_for(driver, tmp_path):
             return
         if s.tick == bad_at:
             d.action_pub.publish(action_msg.encode(s.tick, s.episode, [0.1, 0.2]))  # wrong size
+            nan = action_msg.encode(s.tick, s.episode, [0.1])
+            nan.position = [float(nan.position[0]), float(nan.position[1]), math.nan]  # non-finite
+            d.action_pub.publish(nan)
             d.action_pub.publish(action_msg.encode(s.tick - 1, s.episode, [0.1]))   # stale
             d.action_pub.publish(action_msg.encode(s.tick + 3, s.episode, [0.1]))   # never published
+            d.reset_pub.publish(Int64(data=-3))                                     # malformed reset
         sent[s.tick] = policy(s.tick)
         d.act(s, sent[s.tick])
         if s.tick == bad_at:
@@ -138,7 +142,7 @@ def test_lockstep_protocol_every_tick_accounted_for(driver, tmp_path):
     try:
         d.connect(child)
         spin_until(d.ex, lambda: len(d.states) > n_ticks, 90, f"{n_ticks} ticks", child)
-        spin_until(d.ex, lambda: d.latest("sim/dropped/action/stale") >= 2 and d.env_info is not None
+        spin_until(d.ex, lambda: d.latest("sim/dropped/action/stale") >= 2 and d.latest("sim/reset_requests") >= 1 and d.env_info is not None
                    and d.clock_ns and d.clock_ns[-1] >= n_ticks * DT_NS, 30, "counters, env_spec, /clock", child)
     finally:
         rc = child.stop()
@@ -169,8 +173,8 @@ def test_lockstep_protocol_every_tick_accounted_for(driver, tmp_path):
 
     m = d.metrics[-1]
     assert (m["sim/dropped/action/malformed"], m["sim/dropped/action/stale"], m["sim/dropped/action/mismatched"],
-            m["sim/dropped/action/duplicate"], m["sim/action_timeouts"]) == (1, 2, 1, 0, 0)
-    assert m["sim/reset_requests"] == 1 and m["sim/dropped/reset/malformed"] == 0
+            m["sim/dropped/action/duplicate"], m["sim/action_timeouts"]) == (2, 2, 1, 0, 0)
+    assert m["sim/reset_requests"] == 1 and m["sim/dropped/reset/malformed"] == 1
     spec = d.env_info.spec
     assert spec.name == ENV_ID and spec.obs_labels == ("cos", "sin", "omega") and d.env_info.dt == 0.05
     assert spec.act_low.tolist() == [-1.0] and spec.act_high.tolist() == [1.0]  # served box (action_scaling)
