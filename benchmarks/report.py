@@ -247,7 +247,10 @@ def final_policy_trajectory(run_dir: Path) -> tuple[np.ndarray, float]:
             return np.asarray(xy), ret
 
 
-def plot_trajectories(groups: dict, task: str, variants: Sequence[str], out_dir: Path) -> list[Path]:
+def plot_trajectories(groups: dict, task: str, variants: Sequence[str], out_dir: Path,
+                      rollouts: list | None = None) -> list[Path]:
+    """One PNG per seed with the final policies of ``variants``; appends (task, label, seed, return,
+    closest distance to the goal centre) to ``rollouts``."""
     from sim_bridge.maze.layout import builtin_layout, builtin_layout_names
     from sim_bridge.maze.plot import plot_layout
 
@@ -268,6 +271,8 @@ def plot_trajectories(groups: dict, task: str, variants: Sequence[str], out_dir:
             closest = float(np.min(np.linalg.norm(xy - layout.cell_to_xy(layout.goal)[None, :2], axis=1)))
             trajs.append(xy)
             labels.append(f"{name}, return {ret:.0f}, closest {closest:.1f} m to goal")
+            if rollouts is not None:
+                rollouts.append((task, name, seed, ret, closest))
         paths.append(plot_layout(layout, trajs, labels, out_dir / f"trajectories_{task}_s{seed}.png",
                                  title=f"{task}: final deterministic policies, seed {seed}"))
     return paths
@@ -320,7 +325,7 @@ def machine() -> str:
 
 
 def results_markdown(groups: dict, experiment: str, budget: str, budget_def: dict | None, figures: list[Path],
-                     md_dir: Path) -> str:
+                     md_dir: Path, rollouts: Sequence[tuple] = ()) -> str:
     cols = ["task", "variant", "pipeline", "seeds", "env steps", "final eval return", "final eval success",
             "eval time to goal", "train return (last 5 ep.)", "steps to first success", "wall-clock per run"]
     lines = [f"Machine: {machine()}.", ""]
@@ -335,6 +340,11 @@ def results_markdown(groups: dict, experiment: str, budget: str, budget_def: dic
               "time to goal = first step within the goal radius, over the evaluations that reached it "
               "(k/n seeds); steps to first success = env steps until any training episode or evaluation first "
               "reached the goal; ± = std over seeds.", ""]
+    if rollouts:
+        lines += ["Final policies, one deterministic rollout from the evaluation start (trajectory plots): "
+                  "return and the closest Euclidean distance to the goal centre (m; the goal radius is 1 m).", "",
+                  "| task | variant | seed | return | closest to goal (m) |", "|---|---|---|---|---|"]
+        lines += [f"| {t} | {v} | {s} | {r:.0f} | {c:.1f} |" for t, v, s, r, c in rollouts] + [""]
     if figures:
         lines += ["Figures:", ""] + [f"- `{os.path.relpath(p, md_dir)}`" for p in figures] + [""]
     commands = [r.command for runs in groups.values() for r in runs if r.command]
@@ -393,13 +403,14 @@ def main(argv: list[str] | None = None) -> int:
     groups = group(runs)
     tasks = sorted({t for t, _, _ in groups})
     figures = [plot_curves(groups, t, out / f"curves_{t}.png", f"{name} ({args.budget})") for t in tasks]
+    rollouts: list = []
     if not args.no_trajectories:
         variants = args.trajectory_variants or (
             list(TRAJECTORY_VARIANTS) if name == "main" else sorted({v for _, v, _ in groups}))
         for t in tasks:
-            figures += plot_trajectories(groups, t, variants, out)
+            figures += plot_trajectories(groups, t, variants, out, rollouts)
     md_path = Path(args.benchmarks_md)
-    body = results_markdown(groups, name, args.budget, budget_def, figures, md_path.parent)
+    body = results_markdown(groups, name, args.budget, budget_def, figures, md_path.parent, rollouts)
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.md").write_text(body + "\n")
     if not args.no_md:

@@ -147,8 +147,10 @@ def test_report_writes_curves_trajectories_and_table(tiny):
         assert (out / png).is_file() and (out / png).read_bytes()[:4] == b"\x89PNG"
     text = md.read_text()
     assert "intro kept" in text
-    rows = [line for line in text.splitlines() if line.startswith("| diagonal_maze")]
-    assert len(rows) == 3
+    rows = [line for line in text.splitlines() if line.startswith("| diagonal_maze") and line.count("|") == 12]
+    assert len(rows) == 3  # the results table: one row per (variant, pipeline)
+    rollouts = [line for line in text.splitlines() if line.startswith("| diagonal_maze") and line.count("|") == 6]
+    assert len(rollouts) == 3  # one final-policy rollout per run drawn on the trajectory plot
     assert any("| SAC | in-process |" in r for r in rows)
     assert any("| Skill-Critic | in-process |" in r for r in rows)
     assert any("| Skill-Critic | ros-graph |" in r for r in rows)
