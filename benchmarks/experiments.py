@@ -32,7 +32,6 @@ checkpoints stay valid. Exit status: 0 all runs done, 1 some run failed, 2 bad a
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import os

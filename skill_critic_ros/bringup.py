@@ -14,6 +14,9 @@ Modes:
   (any reward > 0: the mazes reward +1 inside the goal radius) for each of ``--episodes`` episodes, then
   stops the graph. ``--record F.npz`` saves every episode's observations (for plots).
 
+A ``gym:<id>`` task (e.g. ``--task gym:Pendulum-v1``) is served by gym_bridge (any Gymnasium environment
+with a Box action space) instead of sim_bridge; the other nodes are the same.
+
 Parameters: every node gets the same files, exactly as with ``ros2 launch`` (launch/skill_critic.launch.py):
 its defaults (``params/<node>.yaml``, read by the node itself), the task overlay
 ``params/tasks/<task>.yaml`` if there is one, then each ``--params-file``. ``-p name:=value`` goes to every
@@ -414,7 +417,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
                                  epilog="See the module docstring (python -m skill_critic_ros.bringup) for details.")
     ap.add_argument("mode", choices=(TRAIN, INFER), help="train: four nodes, step gate on; infer: no trainer")
-    ap.add_argument("--task", default="diagonal_maze", help="task of sim_bridge and trainer (default diagonal_maze)")
+    ap.add_argument("--task", default="diagonal_maze",
+                    help="maze task, layout .txt path or gym:<Gymnasium id> (default diagonal_maze)")
     ap.add_argument("--algo", default="skill_critic", choices=("skill_critic", "spirl", "reskill", "sac", "bc_sac"))
     ap.add_argument("--params-file", action="append", default=[], metavar="FILE",
                     help="ROS parameter file for every node (after the task overlay); repeatable")
