@@ -442,6 +442,14 @@ def execute(run: Run, stop: threading.Event, running: dict) -> Outcome:
     return Outcome(run, "done", seconds)
 
 
+def execute_safely(run: Run, stop: threading.Event, running: dict) -> Outcome:
+    """``execute`` with any harness-side error (e.g. an unreadable checkpoint) turned into a failed run."""
+    try:
+        return execute(run, stop, running)
+    except Exception as e:  # noqa: BLE001 -- one broken run must not stop the others
+        return Outcome(run, "failed", detail=f"{type(e).__name__}: {e}")
+
+
 def plan_runs(exp: Experiment, budget: Budget, root: Path, seeds: Sequence[int] | None = None,
               tasks: Sequence[str] | None = None, variants: Sequence[str] | None = None,
               extra: dict | None = None, python: str = sys.executable) -> tuple[Stage1, list[Run]]:
@@ -489,7 +497,7 @@ def _run_all(stage1: Stage1, runs: list[Run], workers: int, progress_interval_s:
           f"{len(todo)} to run on {workers} workers; {total_steps} env steps in all")
     t0 = time.time()
     pool = ThreadPoolExecutor(max_workers=max(1, workers))
-    futures = [pool.submit(execute, r, stop, running) for r in runs]
+    futures = [pool.submit(execute_safely, r, stop, running) for r in runs]
     announced = False
     try:
         last = 0.0

@@ -176,7 +176,7 @@ def plot_learning_curve(csv_path: Path, png: Path, title: str) -> Path:
     import matplotlib.pyplot as plt
 
     m = read_metrics(csv_path)
-    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(7.5, 6.0), sharex=True)
+    fig, (ax, ax2, ax3) = plt.subplots(3, 1, figsize=(7.5, 8.5), sharex=True)
     if "episode/return" in m:
         ax.plot(*m["episode/return"], "o-", ms=3, lw=1, label="training episode return")
     if "eval/return" in m:
@@ -188,15 +188,23 @@ def plot_learning_curve(csv_path: Path, png: Path, title: str) -> Path:
         ax2.plot(*m["eval/success"], "s-", color="tab:green", label="evaluation success rate")
     if "episode/success" in m:
         ax2.plot(*m["episode/success"], ".", color="tab:olive", label="training episode reached the goal")
+    # how far the fine-tuned policies moved from the Stage 1 priors (the divergences the duals target)
+    for key, label in (("hl/kl", "HL: KL(pi_z || skill prior)"), ("ll/kl", "LL: KL(pi_a || action prior)")):
+        if key in m:
+            ax3.plot(*m[key], "-", lw=1.2, label=label)
+    if ax3.lines:
+        ax3.set_yscale("symlog", linthresh=1e-2)
+        ax3.legend(fontsize=8)
+    ax3.set_ylabel("KL to the prior")
+    ax3.set_xlabel("env steps")
     if "schedule/warmup" in m:
         steps, warm = m["schedule/warmup"]
         ends = [s for s, w in zip(steps, warm) if w == 0.0]
         if ends:
-            for a in (ax, ax2):
+            for a in (ax, ax2, ax3):
                 a.axvline(ends[0], color="grey", ls="--", lw=1)
             ax2.text(ends[0], 1.02, " end of HL warm-up", fontsize=7, color="grey")
     ax2.set_ylim(-0.05, 1.1)
-    ax2.set_xlabel("env steps")
     ax2.set_ylabel("success")
     ax2.legend(fontsize=8)
     fig.tight_layout()

@@ -158,3 +158,17 @@ def test_report_writes_curves_trajectories_and_table(tiny):
     # re-running replaces the section instead of appending a second one
     assert report.main(args) == 0
     assert md.read_text().count("<!-- report:tiny:tiny begin -->") == 1
+
+
+def test_a_failing_run_is_reported_and_the_others_still_count(tiny):
+    broken = dict(TINY, variants=[*TINY["variants"],
+                                  {"name": "bad_gamma", "task": "diagonal_maze", "algo": "sac", "set": {"gamma": 5.0}}])
+    f = tiny["tmp"] / "tiny_broken.yaml"
+    f.write_text(yaml.safe_dump(broken))
+    rc = experiments.main(["run", str(f), *tiny["base"], "--workers", "2"])
+    assert rc == 1
+    bad = tiny["root"] / "tiny" / "tiny" / "diagonal_maze" / "bad_gamma_s0"
+    assert attempts(bad)[-1]["rc"] == 2 and not (bad / "done.json").exists()
+    assert "gamma" in (bad / "train.log").read_text()  # the train CLI names the bad parameter
+    for d in tiny["runs"].values():
+        assert (d / "done.json").is_file()

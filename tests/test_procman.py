@@ -1,0 +1,78 @@
+"""skill_critic_ros.procman: prefixed output, log files, waiting for lines, restart, kill, stop (SIGINT then
+SIGKILL)."""
+from __future__ import annotations
+
+import io
+import sys
+
+from skill_critic_ros.procman import ProcessGroup, ProcSpec
+
+PY = sys.executable
+
+# prints "ready", then exits 0 on SIGINT (like a node)
+POLITE = ("import signal, sys, time\n"
+          "signal.signal(signal.SIGINT, lambda *a: (print('bye', flush=True), sys.exit(0)))\n"
+          "print('ready', flush=True)\n"
+          "while True: time.sleep(0.05)\n")
+# ignores SIGINT: must be killed after the stop timeout
+STUBBORN = ("import signal, time\n"
+            "signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+            "print('ready', flush=True)\n"
+            "while True: time.sleep(0.05)\n")
+
+
+def test_output_is_prefixed_kept_and_logged(tmp_path):
+    out = io.StringIO()
+    g = ProcessGroup(out=out)
+    g.start(ProcSpec("short", [PY, "-c", "print('one'); print('two')"], log_path=tmp_path / "logs" / "short.log"))
+    g.start(ProcSpec("a_longer_name", [PY, "-c", "print('x')"]))
+    assert g.wait_for_line("short", lambda ln: ln == "two", 30) == "two"
+    assert g.wait_for_line("a_longer_name", lambda ln: ln == "x", 30) == "x"
+    codes = g.stop_all()
+    assert codes == {"short": 0, "a_longer_name": 0}
+    assert g.output("short") == "one\ntwo"
+    assert (tmp_path / "logs" / "short.log").read_text() == "one\ntwo\n"
+    assert "[short] one\n" in out.getvalue() or "[short        ] one\n" in out.getvalue()
+    assert "[a_longer_name] x\n" in out.getvalue()
+
+
+def test_wait_for_line_returns_none_when_the_process_exits_without_it():
+    g = ProcessGroup(out=None)
+    g.start(ProcSpec("p", [PY, "-c", "print('hello')"]))
+    assert g.wait_for_line("p", lambda ln: ln == "never", 30) is None
+    g.stop_all()
+
+
+def test_restart_keeps_the_history_and_after_skips_old_lines(tmp_path):
+    g = ProcessGroup(out=None)
+    g.start(ProcSpec("p", [PY, "-c", "print('run')"], log_path=tmp_path / "p.log"))
+    assert g.wait_for_line("p", lambda ln: ln == "run", 30)
+    g.procs["p"].popen.wait(30)
+    mark = g.line_count("p")
+    g.restart("p")
+    assert g.wait_for_line("p", lambda ln: ln == "run", 30, after=mark)
+    g.stop_all()
+    assert g.output("p") == "run\nrun" and g.line_count("p") == 2
+    assert (tmp_path / "p.log").read_text() == "run\nrun\n"  # appended
+
+
+def test_stop_sends_sigint_first_then_sigkill_after_the_deadline():
+    g = ProcessGroup(out=None)
+    g.start(ProcSpec("polite", [PY, "-c", POLITE]))
+    g.start(ProcSpec("stubborn", [PY, "-c", STUBBORN]))
+    for n in ("polite", "stubborn"):
+        assert g.wait_for_line(n, lambda ln: ln == "ready", 30)
+    codes = g.stop_all(timeout=1.0)
+    assert codes == {"polite": 0, "stubborn": -9}
+    assert g.output("polite").endswith("bye")
+
+
+def test_kill_and_first_required_exit():
+    g = ProcessGroup(out=None)
+    g.start(ProcSpec("optional", [PY, "-c", "pass"], required=False))
+    g.start(ProcSpec("node", [PY, "-c", POLITE]))
+    assert g.wait_for_line("node", lambda ln: ln == "ready", 30)
+    g.procs["optional"].popen.wait(30)
+    assert g.first_required_exit() is None  # an optional process may end
+    assert g.kill("node") == -9 and not g.running("node")
+    assert g.first_required_exit() == ("node", -9)
