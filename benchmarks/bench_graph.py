@@ -30,7 +30,7 @@ import argparse
 import csv
 import math
 import os
-import statistics
+import signal
 import sys
 import tempfile
 import time
@@ -327,6 +327,7 @@ def main() -> None:
     ap.add_argument("--skills", default="", help="Stage 1 checkpoint (default: random weights, default sizes)")
     ap.add_argument("--skip-train", action="store_true", help="only the lockstep measurements")
     args = ap.parse_args()
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # run the finally blocks: stop the children
     tmp = Path(tempfile.mkdtemp(prefix="bench_graph_"))
     skills = args.skills or default_skills(tmp)
     print(f"bench_graph: {os.cpu_count()} CPUs, ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}, outputs in {tmp}",

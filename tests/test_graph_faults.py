@@ -302,7 +302,7 @@ def _kill_and_restart_trainer(g: Graph, peer: Peer, checkpoint_at: int) -> tuple
     """SIGKILL the trainer once its checkpoint exists, count actions for 3 s, restart it (resume: true).
     Returns (actions seen while it was dead, env steps in the checkpoint it resumes from)."""
     ckpt = g.run_dir / "checkpoint.pt"
-    peer.spin_until(lambda: g.check_alive() or ckpt.is_file(), 90, "the first checkpoint")
+    peer.spin_until(lambda: g.check_alive() or ckpt.is_file(), 40, "the first checkpoint")
     peer.spin_for_messages()
     g.group.kill("trainer")
     resumed_from = int(safe_torch_load(ckpt)["env_steps"])
@@ -334,7 +334,7 @@ def test_trainer_restart_non_gated_resumes_while_the_policies_keep_acting(tmp_pa
     g.start()
     try:
         during, resumed_from = _kill_and_restart_trainer(g, peer, 300)
-        g.wait_trainer_done(peer, 30)
+        g.wait_trainer_done(peer, 20)
     finally:
         codes = g.stop()
     assert during >= 300  # ~200 actions/s while the trainer was dead
@@ -356,7 +356,7 @@ def test_trainer_restart_gated_holds_the_sim_then_resumes(tmp_path, skills, peer
     g.start()
     try:
         during, _ = _kill_and_restart_trainer(g, peer, 300)
-        g.wait_trainer_done(peer, 30)
+        g.wait_trainer_done(peer, 20)
     finally:
         codes = g.stop()
     assert during <= 8  # at most the permit window that was granted before the kill
