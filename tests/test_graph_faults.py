@@ -169,7 +169,7 @@ def test_malformed_non_finite_and_stale_messages_on_every_input_are_counted(tmp_
         return time.monotonic() - matched_since[0] >= 1.5
 
     def inject(s) -> None:
-        if s.done or len(injected) == 2 or (injected and s.tick < injected[0] + 20):
+        if s.done or s.tick < 150 or len(injected) == 2 or (injected and s.tick < injected[0] + 20):
             return
         if not injected:
             if not ready():
