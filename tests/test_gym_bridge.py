@@ -30,7 +30,7 @@ from msgs_py import state as state_msg
 from msgs_py import step_permit as permit_msg
 from ros_helpers import Child, spin_until
 
-pytest.importorskip("gymnasium")  # a pinned runtime dependency (requirements.txt); absent = broken venv
+import gymnasium  # noqa: E402,F401  (a pinned runtime dependency: failing here means a broken venv)
 
 from sim_bridge.gym_env import GymEnv  # noqa: E402
 
