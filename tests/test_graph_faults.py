@@ -338,7 +338,9 @@ def _kill_and_restart_trainer(g: Graph, peer: Peer, checkpoint_at: int) -> tuple
     return during, resumed_from
 
 
-@pytest.mark.xfail(strict=True, reason="trainer node: after a gap of more than TickJoiner.max_ahead (64) ticks "
+# Not strict: whether the restarted trainer falls more than 64 ticks behind depends on the machine's load, so this
+# known bug (issue 5, open) shows in most runs but not all.
+@pytest.mark.xfail(strict=False, reason="trainer node: after a gap of more than TickJoiner.max_ahead (64) ticks "
                    "(a restart behind a non-gated simulation, or any stall of the trainer) every later state is "
                    "refused as 'mismatched' (it is compared with the newest state seen before the gap), so the "
                    "trainer then advances one tick per join_timeout")
