@@ -244,8 +244,9 @@ def test_a_reset_inside_a_skill_restarts_the_skill_with_the_episode(tmp_path, sk
     sent = []
 
     def reset_mid_skill(s) -> None:
-        if not sent and s.episode == 0 and s.step == 123:  # k = 3 of the skill that started at step 120
-            sent.append(s.tick)
+        # k = 3..6 of a skill from step 120 on (the peer is not in the lockstep: under load it may miss a state)
+        if not sent and s.episode == 0 and s.step >= 123 and 3 <= s.step % H <= 6:
+            sent.append(s.step)
             peer.reset_pub.publish(reset_msg.encode(7))
 
     peer.on_state = reset_mid_skill
@@ -260,10 +261,10 @@ def test_a_reset_inside_a_skill_restarts_the_skill_with_the_episode(tmp_path, sk
     first = next(s for s in states if s.episode == 1)
     last = next(s for s in states if s.tick == first.tick - 1)
     assert first.step == 0 and first.seed == 7 and not last.done  # abandoned, no terminal state
-    # The reset was sent at k = 3 of the skill of steps 120..129 and takes effect at the next tick boundary
-    # sim_bridge reaches; how many ticks that is depends on the machine's load, so the checks below are
-    # made against the skill that was actually cut (the one holding the abandoned state).
-    assert last.step >= 123
+    # The reset was sent inside a skill and takes effect at the next tick boundary sim_bridge reaches; how
+    # many ticks that is depends on the machine's load, so the checks below are made against the skill that
+    # was actually cut (the one holding the abandoned state).
+    assert last.step >= sent[0]
     cut_skill_step = (last.step // H) * H
     ep0_skills = [sk.tick for sk in peer.skills if sk.episode == 0]
     assert ep0_skills[-1] == states[0].tick + cut_skill_step  # no skill of episode 0 after the cut one

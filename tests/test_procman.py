@@ -28,6 +28,8 @@ def test_output_is_prefixed_kept_and_logged(tmp_path):
     g.start(ProcSpec("a_longer_name", [PY, "-c", "print('x')"]))
     assert g.wait_for_line("short", lambda ln: ln == "two", 30) == "two"
     assert g.wait_for_line("a_longer_name", lambda ln: ln == "x", 30) == "x"
+    # both exit on their own (printing the line comes before exiting: a SIGINT now would race the exit)
+    assert [g.procs[n].popen.wait(30) for n in ("short", "a_longer_name")] == [0, 0]
     codes = g.stop_all()
     assert codes == {"short": 0, "a_longer_name": 0}
     assert g.output("short") == "one\ntwo"
