@@ -11,9 +11,16 @@
    ``action``, and a "listener" subscribed to both (the trainer's place) -- and no work besides
    (target: graph >= 0.8 of it). Both are observed the same way: this process subscribes to ``state``
    and ``action`` and times ``--ticks`` ticks after a warm-up.
+   The same graph once more with **trivial policies** (``Agent.act`` / ``select_skill`` return zeros;
+   nodes, topics and codecs unchanged) gives the floor of the ROS path itself. For each of the three,
+   **CPU time per tick** of every process (user + system, from /proc) says where a tick's time goes:
+   the machine has few cores, so the sum over processes bounds the rate.
 2. **LL action latency per tick** (p50 / p99): arrival of ``action(t)`` minus arrival of ``state(t)`` at
    this observer: sim -> ll_policy (decode, the decoder/LL policy forward pass, encode) -> observer,
-   compared with the bare loop's policy echo.
+   compared with the bare loop's policy echo. Fairness: the bare loop's processes use the nodes' own
+   executor and spin loop (``nodes.common.make_executor`` / ``spin``), the same message type, codecs
+   (``msgs_py``), sizes and QoS; what it lacks is the work of a node (the policies' forward passes, the
+   trainer's joining, MuJoCo), the skill_selector's process and the step gate's permits.
 3. **Trainer updates/s**: the same short skill_critic training (Stage 1 sizes, 256x256 critics, batch
    256, the default schedule; HL warm-up then joint updates) in the trainer node of the graph and in the
    in-process runner (``core.runner.run_training``), one after the other: (a) updates per wall second over
@@ -123,6 +130,32 @@ except (KeyboardInterrupt, ExternalShutdownException):
 """
 
 
+# --- the graph with trivial policies: the node processes unchanged except for the forward passes -----
+TRIVIAL_POLICY = """
+import runpy, sys
+import numpy as np
+from skill_critic_ros.core.algo import Agent
+Agent.act = lambda self, obs, z, k, deterministic=False: np.zeros(self.act_dim, np.float32)
+Agent.select_skill = lambda self, obs, deterministic=False: np.zeros(self.nz, np.float32)
+sys.argv = sys.argv[1:]
+runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
+"""
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process and its descendants still alive (Linux /proc)."""
+    total = 0.0
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        total = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        with open(f"/proc/{pid}/task/{pid}/children") as f:
+            total += sum(cpu_seconds(int(c)) for c in f.read().split())
+    except (FileNotFoundError, ProcessLookupError):
+        pass
+    return total
+
+
 class Observer:
     """This process's view: arrival times of state(t) and action(t); raw tick numbers from position[0]."""
 
@@ -157,17 +190,23 @@ class Observer:
                 raise RuntimeError(f"{name} exited with {rc} while waiting for {what}:\n{group.output(name)[-3000:]}")
             self.ex.spin_once(timeout_sec=0.05)
 
-    def measure(self, ticks: int, group: ProcessGroup, warmup: int = 200) -> tuple[float, list[float]]:
-        """(ticks/s over ``ticks`` ticks after ``warmup``, action latencies in s of those ticks)."""
+    def measure(self, ticks: int, group: ProcessGroup, warmup: int = 200) -> tuple[float, list[float], dict]:
+        """(ticks/s over ``ticks`` ticks after ``warmup``, action latencies in s of those ticks, CPU us per
+        tick of every process, this observer included)."""
         self.spin_until(lambda: self.last_tick >= warmup, 120, f"{warmup} ticks", group)
         t0_tick = self.last_tick
         t0 = self.state_t[t0_tick]
+        cpu0 = {n: cpu_seconds(m.popen.pid) for n, m in group.procs.items()}
+        me0 = time.process_time()
         self.spin_until(lambda: self.last_tick >= t0_tick + ticks, 600, f"{ticks} more ticks", group)
         t1_tick = self.last_tick
-        rate = (t1_tick - t0_tick) / (self.state_t[t1_tick] - t0)
+        n = t1_tick - t0_tick
+        cpu = {name: 1e6 * (cpu_seconds(group.procs[name].popen.pid) - c) / n for name, c in cpu0.items()}
+        cpu["observer"] = 1e6 * (time.process_time() - me0) / n
+        rate = n / (self.state_t[t1_tick] - t0)
         lat = [self.action_t[t] - self.state_t[t] for t in range(t0_tick, t1_tick) if t in self.action_t
                and t in self.state_t]
-        return rate, lat
+        return rate, lat, cpu
 
     def close(self) -> None:
         self.ex.shutdown(timeout_sec=0.0)
@@ -180,7 +219,7 @@ def _session() -> rclpy.Context:
     return ctx
 
 
-def bench_bare(ticks: int) -> tuple[float, list[float]]:
+def bench_bare(ticks: int) -> tuple[float, list[float], dict]:
     group = ProcessGroup(out=None)
     ctx = _session()
     obs = Observer(ctx)
@@ -208,24 +247,34 @@ def graph_plan(skills: str, run_dir: Path, log_dir: Path, overrides: list[str]):
     return plan
 
 
-def start_graph(plan) -> ProcessGroup:
+POLICY_NODES = ("skill_selector", "ll_policy")
+
+
+def start_graph(plan, trivial_policies: bool = False) -> ProcessGroup:
     group = ProcessGroup(out=None)
     for n in plan.nodes:
-        group.start(ProcSpec(n.name, n.argv(plan.files, plan.namespace), log_path=plan.log_dir / f"{n.name}.log"))
+        argv = n.argv(plan.files, plan.namespace)
+        if trivial_policies and n.name in POLICY_NODES:
+            if argv[1] != "-m":
+                raise RuntimeError(f"expected '{n.name}' to start as 'python -m <module>', got {argv[:3]}")
+            argv = [argv[0], "-c", TRIVIAL_POLICY, *argv[2:]]
+        group.start(ProcSpec(n.name, argv, log_path=plan.log_dir / f"{n.name}.log"))
     return group
 
 
-def bench_graph_lockstep(ticks: int, skills: str, tmp: Path) -> tuple[float, list[float], dict]:
-    plan = graph_plan(skills, tmp / "lockstep_run", tmp / "lockstep_logs",
+def bench_graph_lockstep(ticks: int, skills: str, tmp: Path, trivial_policies: bool = False):
+    """(ticks/s, action latencies, CPU us per tick per process, sim_bridge's last metrics)."""
+    name = "trivial" if trivial_policies else "lockstep"
+    plan = graph_plan(skills, tmp / f"{name}_run", tmp / f"{name}_logs",
                       ["total_steps:=10000000", "learning_starts:=1000000000", "hl_warmup_steps:=0"])
-    group = start_graph(plan)
+    group = start_graph(plan, trivial_policies)
     ctx = _session()
     obs = Observer(ctx)
     try:
-        rate, lat = obs.measure(ticks, group)
+        rate, lat, cpu = obs.measure(ticks, group)
         obs.spin_until(lambda: any("sim/action_timeouts" in m for m in obs.metrics), 30, "sim metrics", group)
         sim = next(m for m in reversed(obs.metrics) if "sim/action_timeouts" in m)
-        return rate, lat, sim
+        return rate, lat, cpu, sim
     finally:
         group.stop_all()
         obs.close()
@@ -333,16 +382,29 @@ def main() -> None:
     print(f"bench_graph: {os.cpu_count()} CPUs, ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}, outputs in {tmp}",
           flush=True)
 
-    bare_rate, bare_lat = bench_bare(args.ticks)
+    bare_rate, bare_lat, bare_cpu = bench_bare(args.ticks)
     print(f"  bare loop: {bare_rate:.0f} ticks/s", flush=True)
-    graph_rate, graph_lat, sim = bench_graph_lockstep(args.ticks, skills, tmp)
+    graph_rate, graph_lat, graph_cpu, sim = bench_graph_lockstep(args.ticks, skills, tmp)
     print(f"  graph: {graph_rate:.0f} ticks/s (sim action timeouts {sim['sim/action_timeouts']:.0f})", flush=True)
+    triv_rate, triv_lat, triv_cpu, _ = bench_graph_lockstep(args.ticks, skills, tmp, trivial_policies=True)
+    print(f"  graph, trivial policies: {triv_rate:.0f} ticks/s", flush=True)
+
+    def cpu_row(cpu: dict) -> str:
+        return ", ".join(f"{n} {us:.0f}" for n, us in cpu.items()) + f"; sum {sum(cpu.values()):.0f}"
+
     rows = [
         ("lockstep ticks/s: bare rclpy 3-process loop (sim echo, policy echo, listener)", f"{bare_rate:.0f}", ""),
         ("lockstep ticks/s: 4-process graph, training off (gate on)", f"{graph_rate:.0f}",
          f"{graph_rate / bare_rate:.2f} of bare (target >= 0.8)"),
+        ("lockstep ticks/s: the same graph with trivial policies (zeros)", f"{triv_rate:.0f}",
+         f"{triv_rate / bare_rate:.2f} of bare (the ROS path's floor)"),
         ("action latency p50 / p99 (us): bare policy echo", f"{pct(bare_lat, 50):.0f} / {pct(bare_lat, 99):.0f}", ""),
         ("action latency p50 / p99 (us): ll_policy", f"{pct(graph_lat, 50):.0f} / {pct(graph_lat, 99):.0f}", ""),
+        ("action latency p50 / p99 (us): ll_policy, trivial policies",
+         f"{pct(triv_lat, 50):.0f} / {pct(triv_lat, 99):.0f}", ""),
+        ("CPU us per tick: bare loop", cpu_row(bare_cpu), ""),
+        ("CPU us per tick: graph", cpu_row(graph_cpu), ""),
+        ("CPU us per tick: graph, trivial policies", cpu_row(triv_cpu), ""),
     ]
     if not args.skip_train:
         runner_ups, runner_ms = bench_train_runner(args.train_steps, skills, tmp)
@@ -355,7 +417,8 @@ def main() -> None:
              f"{node_ups / runner_ups:.2f} of runner (target >= 0.9)"),
             ("ms per gradient update (Learner.update): runner / node", f"{runner_ms:.2f} / {node_ms:.2f}", ""),
         ]
-    print(f"\n{args.ticks} ticks per lockstep measurement (after 200 warm-up ticks), {TASK}, {ALGO}; "
+    print(f"\n{args.ticks} ticks per lockstep measurement (after 200 warm-up ticks), {TASK}, {ALGO}, "
+          f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at the end; "
           f"training: {args.train_steps} env steps, {', '.join(TRAIN_OVERRIDES)}\n")
     print("| measurement | value | ratio |")
     print("|---|---:|---|")

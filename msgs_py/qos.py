@@ -6,8 +6,8 @@
   lockstep at most two states are in flight (a terminal state and the next reset state), so 16 never
   overflows; in free-running mode a subscriber that falls more than 16 ticks behind loses the oldest ones,
   which shows as a gap in ``tick``. VOLATILE: a late joiner must not act on old ticks.
-- LATCHED (policy_weights/*, env_spec, step_permit): RELIABLE + TRANSIENT_LOCAL + KEEP_LAST 1: the latest
-  value is state, not an event; a node that starts late receives it at once (ROS 1 "latched").
+- LATCHED (policy_weights/*, env_spec, step_permit, step_request): RELIABLE + TRANSIENT_LOCAL + KEEP_LAST 1:
+  the latest value is state, not an event; a node that starts late receives it at once (ROS 1 "latched").
 - METRICS: RELIABLE, KEEP_LAST 100, VOLATILE: monitoring data, a small burst buffer, no replay.
 - CLOCK: BEST_EFFORT, KEEP_LAST 1, VOLATILE, as rclcpp::ClockQoS and rclpy's TimeSource subscription; only
   the newest time matters and the lockstep protocol never relies on /clock (ticks travel in the messages).
@@ -27,4 +27,4 @@ CLOCK = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPol
 
 # topic kind -> profile (the same names as msgs_py.topics)
 STATE = ACTION = SKILL = RESET = LOCKSTEP
-POLICY_WEIGHTS = ENV_SPEC = STEP_PERMIT = LATCHED
+POLICY_WEIGHTS = ENV_SPEC = STEP_PERMIT = STEP_REQUEST = LATCHED

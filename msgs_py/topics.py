@@ -8,6 +8,7 @@ POLICY_WEIGHTS = "policy_weights"  # namespace of the per-policy topics, see pol
 METRICS = "metrics"
 RESET = "reset"
 STEP_PERMIT = "step_permit"
+STEP_REQUEST = "step_request"
 ENV_SPEC = "env_spec"
 CLOCK = "/clock"
 

@@ -2,14 +2,22 @@
 
 Wire type std_msgs/UInt8MultiArray::
 
-    layout.dim[0].label = "layout=skill_critic_ros.weights/1 policy=hl version=12 [valid_until=5100]"
+    layout.dim[0].label = "layout=skill_critic_ros.weights/1 policy=hl [session=1797124603684745] version=12
+                           [valid_until=5100]"
     layout.dim[0].size = layout.dim[0].stride = number of payload bytes; layout.data_offset = 0
     data = the bytes of ``torch.save(state_dict)`` (see :func:`state_dict_to_bytes`)
 
 One topic per policy (``policy_weights/hl``, ``policy_weights/ll``) with TRANSIENT_LOCAL durability and
 depth 1, so a policy node that (re)starts late receives exactly the newest weights of its own policy and
 never the other policy's. ``policy`` in the label guards against miswired remaps; ``version`` increases
-with every publication, receivers ignore versions not newer than the one they hold.
+with every publication of one publisher session.
+
+``session`` (optional) identifies one run of the publisher process (the trainer uses its start time in
+microseconds since the epoch); versions are ordered only within a session. Receivers adopt weights whose
+session differs from the held weights' at once, whatever their version (:func:`supersedes`): a restarted
+trainer resumes its version count from its last checkpoint, below the versions its dead predecessor
+published after that checkpoint, and its weights must still replace those at once. Within a session,
+versions not newer than the held one are ignored.
 
 ``valid_until`` (optional) makes acting exact under training: these weights may be used for a state only
 while its env-step index n = tick - episode (:func:`env_step_index`, the number of env steps the
@@ -44,6 +52,7 @@ class Weights:
     version: int
     payload: bytes  # torch.save'd state dict
     valid_until: int | None = None  # usable for states with env_step_index < valid_until; None = no limit
+    session: int | None = None  # publisher session (one process run); None = not given
 
     def covers(self, env_step: int) -> bool:
         """May these weights act on a state whose env-step index is ``env_step``?"""
@@ -56,11 +65,22 @@ def _check_uint(what: str, value) -> int:
     return value
 
 
-def encode(policy: str, version: int, payload: bytes, valid_until: int | None = None) -> UInt8MultiArray:
+def supersedes(new: Weights, held_version: int | None, held_session: int | None) -> bool:
+    """Should a receiver holding (``held_version``, ``held_session``) adopt ``new``? Always when it holds
+    none (version None) or ``new`` comes from another session (a restarted publisher); within a session
+    only a newer version."""
+    return held_version is None or new.session != held_session or new.version > held_version
+
+
+def encode(policy: str, version: int, payload: bytes, valid_until: int | None = None,
+           session: int | None = None) -> UInt8MultiArray:
     if policy not in POLICIES:
         raise ValueError(f"{KIND}.policy = {policy!r}: allowed {POLICIES}")
     _check_uint("version", version)
-    label = f"layout={LAYOUT} policy={policy} version={version}"
+    label = f"layout={LAYOUT} policy={policy}"
+    if session is not None:
+        label += f" session={_check_uint('session', session)}"
+    label += f" version={version}"
     if valid_until is not None:
         label += f" valid_until={_check_uint('valid_until', valid_until)}"
     payload = bytes(payload)
@@ -86,9 +106,9 @@ def decode(msg, policy: str | None = None) -> Weights:
         if not sep or key in fields:
             raise DecodeError(f"{KIND}.layout.dim[0].label: malformed token {token!r} in {dims[0].label!r}")
         fields[key] = val
-    if not {"layout", "policy", "version"} <= set(fields) <= {"layout", "policy", "version", "valid_until"}:
+    if not {"layout", "policy", "version"} <= set(fields) <= {"layout", "policy", "session", "version", "valid_until"}:
         raise DecodeError(f"{KIND}.layout.dim[0].label: expected keys layout, policy, version "
-                          f"(and optionally valid_until); got {sorted(fields)}")
+                          f"(and optionally session, valid_until); got {sorted(fields)}")
     if fields["layout"] != LAYOUT:
         raise DecodeError(f"{KIND}.layout.dim[0].label: expected layout {LAYOUT!r}, got {fields['layout']!r}")
     pol = fields["policy"]
@@ -97,11 +117,12 @@ def decode(msg, policy: str | None = None) -> Weights:
         raise DecodeError(f"{KIND}.policy = {pol!r}: expected one of {want}")
     ver = _get_uint("version", fields["version"])
     until = _get_uint("valid_until", fields["valid_until"]) if "valid_until" in fields else None
+    session = _get_uint("session", fields["session"]) if "session" in fields else None
     n = len(msg.data)
     if msg.layout.data_offset != 0 or dims[0].size != n or dims[0].stride != n or n == 0:
         raise DecodeError(f"{KIND}.layout.dim[0].size: {dims[0].size} (stride {dims[0].stride}, offset "
                           f"{msg.layout.data_offset}) does not describe the {n} bytes of data")
-    return Weights(pol, ver, bytes(msg.data), until)
+    return Weights(pol, ver, bytes(msg.data), until, session)
 
 
 def _get_uint(what: str, text: str) -> int:
@@ -132,5 +153,5 @@ def bytes_to_state_dict(payload: bytes) -> dict:
     return sd
 
 
-__all__ = ["Weights", "encode", "decode", "env_step_index", "state_dict_to_bytes", "bytes_to_state_dict", "POLICIES",
-           "DecodeError"]
+__all__ = ["Weights", "encode", "decode", "supersedes", "env_step_index", "state_dict_to_bytes", "bytes_to_state_dict",
+           "POLICIES", "DecodeError"]

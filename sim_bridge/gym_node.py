@@ -16,7 +16,8 @@ What it does (the lockstep protocol of docs/TOPICS.md):
 - publishes a terminal state (terminated / truncated) followed at once by step 0 of the next episode;
 - a ``reset`` message abandons the episode at the next tick boundary (seeded or not);
 - with the step gate, publishes no state and no /clock above the highest permit (no timeout counted
-  while it is held);
+  while it is held) and latches the tick it holds back on ``step_request`` (a trainer restarted while the
+  simulation is held learns where to permit from);
 - drops (stale, mismatched, duplicate, malformed actions; malformed resets and permits) are counted,
   logged rate-limited and have no other effect; every counter goes to ``metrics`` as ``sim/...``.
 
@@ -47,6 +48,7 @@ from msgs_py import qos, topics
 from msgs_py import reset as reset_msg
 from msgs_py import state as state_msg
 from msgs_py import step_permit as permit_msg
+from msgs_py import step_request as request_msg
 from sim_bridge.env_api import episode_seed
 from skill_critic_ros.config import Param, ParamError
 from skill_critic_ros.nodes.common import DropCounter, ParamNode, format_help, log_startup, run_node
@@ -120,6 +122,7 @@ class LockstepServer:
         self._action: np.ndarray | None = None
         self._reset: tuple[int | None] | None = None  # (seed,) of a pending reset request
         self._published_at = math.inf
+        self._announced = -1  # the last held tick returned by newly_held()
         self.counts = {"episodes": 0, "reset_requests": 0, "actions_applied": 0, "action_timeouts": 0}
 
     @property
@@ -128,6 +131,14 @@ class LockstepServer:
 
     def gate_open(self) -> bool:
         return not self.gate or self.permit >= self.next_tick
+
+    def newly_held(self) -> int | None:
+        """The tick the closed gate holds back, the first time it holds that tick; else None (the node
+        latches it on ``step_request``, so a permit giver that starts late knows where to permit from)."""
+        if self.gate_open() or self.next_tick == self._announced:
+            return None
+        self._announced = self.next_tick
+        return self._announced
 
     def grant(self, up_to_tick: int) -> None:
         self.permit = max(self.permit, int(up_to_tick))  # a high-water mark: order does not matter
@@ -234,6 +245,8 @@ class GymBridge(ParamNode):
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK) if p["publish_clock"] else None
         self._spec_pub = self.create_publisher(String, topics.ENV_SPEC, qos.ENV_SPEC)
         self._metrics_pub = self.create_publisher(JointState, topics.METRICS, qos.METRICS)
+        self._request_pub = (self.create_publisher(UInt64, topics.STEP_REQUEST, qos.STEP_REQUEST)
+                             if p["step_gate"] else None)
         act_dim = self.spec.act_dim
         self._action_topic = self.resolve_topic_name(topics.ACTION)
         reset_topic = self.resolve_topic_name(topics.RESET)
@@ -321,6 +334,9 @@ class GymBridge(ParamNode):
             self._timeouts_logged = n
             self._log_every("timeout", 5.0, f"no action within {self.server.action_timeout} s: applied the safe "
                                              f"action ({n} timeouts so far)", warn=True)
+        held = self.server.newly_held() if self._request_pub is not None else None
+        if held is not None:
+            self._request_pub.publish(request_msg.encode(held))
         if not self.server.gate_open():
             self._log_every("gate", 10.0, f"step gate: waiting for a step_permit >= {self.server.next_tick} "
                                           f"(have {self.server.permit})")

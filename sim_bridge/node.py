@@ -4,7 +4,8 @@ Modes (parameter ``mode``):
 - ``lockstep`` (training): publish the state of tick t, wait for the action of tick t, step, publish
   tick t+1. The wait is bounded: after ``action_timeout`` seconds the safe action (zeros, clipped to the
   action bounds) is applied and counted (``sim/action_timeouts``). With ``step_gate: true`` the node
-  also never publishes a tick above the latest ``step_permit`` (the trainer's clock gate).
+  also never publishes a tick above the latest ``step_permit`` (the trainer's clock gate), and announces
+  each tick the gate holds back on the latched ``step_request``.
 - ``free_run``: one step every 1/``free_run_rate`` wall seconds with the latest action held.
 
 Episodes reset on termination and on the time limit (reported separately: ``terminated`` /
@@ -33,6 +34,7 @@ from msgs_py import qos, topics
 from msgs_py import reset as reset_msg
 from msgs_py import state as state_msg
 from msgs_py import step_permit as permit_msg
+from msgs_py import step_request as request_msg
 from sim_bridge.env_api import Env, episode_seed
 from sim_bridge.stepping import APPLIED, DUPLICATE, MISMATCHED, STALE, EpisodeRunner, FreeRun, Lockstep, TickRecord
 from skill_critic_ros.config import Param, ParamError
@@ -97,6 +99,8 @@ class SimBridge(ParamNode):
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK) if p["publish_clock"] else None
         self._spec_pub = self.create_publisher(String, topics.ENV_SPEC, qos.ENV_SPEC)
         self._metrics_pub = self.create_publisher(JointState, topics.METRICS, qos.METRICS)
+        self._request_pub = (self.create_publisher(UInt64, topics.STEP_REQUEST, qos.STEP_REQUEST)
+                             if p["step_gate"] else None)
         # subscriptions
         act_dim = self.spec.act_dim
         self._action_topic = self.resolve_topic_name(topics.ACTION)
@@ -183,6 +187,7 @@ class SimBridge(ParamNode):
             self._warn_every("timeout", 5.0, f"no action within {sched.action_timeout} s for tick(s) before "
                                   f"{sched.runner.next_tick}: applied the safe action ({timeouts} timeouts so far)")
             self._logged_timeouts = timeouts
+        self._announce_hold()
         if self._started and not sched.gate_open():
             self._warn_every("gate", 10.0, f"step gate: waiting for a step_permit >= {sched.runner.next_tick} "
                                    f"(have {sched.permit})")
@@ -190,6 +195,13 @@ class SimBridge(ParamNode):
     def _free_run_tick(self) -> None:
         if self._started:
             self._publish(self.schedule.tick())  # type: ignore[union-attr]
+            self._announce_hold()
+
+    def _announce_hold(self) -> None:
+        """step_gate: latch the tick the gate now holds back on ``step_request`` (once per tick)."""
+        held = self.schedule.newly_held() if self._request_pub is not None and self._started else None
+        if held is not None:
+            self._request_pub.publish(request_msg.encode(held))
 
     # -------------------------------------------------------------------------------- publishing ---
     def _publish(self, records: list[TickRecord]) -> None:

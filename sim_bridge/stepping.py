@@ -92,6 +92,7 @@ class _Schedule:
         self.runner = runner
         self.gate = gate
         self.permit = -1  # highest tick that may be published (gate only)
+        self._announced = -1  # the last tick newly_held() reported
         self._initial_seed = initial_seed
         self._episode_seeds = episode_seeds
         self._reset_seed: int | None = None
@@ -109,6 +110,14 @@ class _Schedule:
 
     def gate_open(self) -> bool:
         return not self.gate or self.permit >= self.runner.next_tick
+
+    def newly_held(self) -> int | None:
+        """The tick the closed gate holds back, the first time it holds that tick; else None. The node
+        announces it on ``step_request``, so a permit giver that starts late learns where to permit from."""
+        if self.gate_open() or self.runner.next_tick == self._announced:
+            return None
+        self._announced = self.runner.next_tick
+        return self._announced
 
     def _reset_or_none(self) -> TickRecord | None:
         """Reset if one is due (first start, external request, terminal state)."""

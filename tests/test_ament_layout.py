@@ -158,3 +158,5 @@ def test_installed_sim_bridge_serves_states_and_stops_on_sigint(prefixes, instal
         rc = child.stop()
     assert rc == 0, child.log
     assert ticks[:3] == [0, 1, 2] and "up, mode=lockstep" in child.log
+    assert not [line for line in child.log.splitlines() if line.startswith(("[FATAL]", "[ERROR]", "Traceback"))], \
+        child.log  # a clean SIGINT shutdown logs no error

@@ -319,32 +319,59 @@ def test_a_restarted_policy_node_gets_the_newest_weights_at_once(tmp_path, skill
 
 
 # ------------------------------------------------------------------------------ trainer restart ---
-def _kill_and_restart_trainer(g: Graph, peer: Peer, checkpoint_at: int) -> tuple[int, int]:
-    """SIGKILL the trainer once its checkpoint exists, count actions for 3 s, restart it (resume: true).
-    Returns (actions seen while it was dead, env steps in the checkpoint it resumes from)."""
+def _kill_and_restart_trainer(g: Graph, peer: Peer, while_dead, settle_actions: int) -> dict:
+    """SIGKILL the trainer once it has published weights newer than its checkpoint's (so the restarted
+    trainer's first versions are not above the ones the policies hold) and ``settle_actions`` actions have
+    followed them; wait for ``while_dead()`` (the rest of the graph, meanwhile); restart it (resume: true)
+    and wait until it reports resuming from that checkpoint. Returns what the tests check."""
     ckpt = g.run_dir / "checkpoint.pt"
-    peer.spin_until(lambda: g.check_alive() or ckpt.is_file(), 40, "the first checkpoint")
-    peer.spin_for_messages()
+    weights: list[weights_msg.Weights] = []
+    peer.node.create_subscription(UInt8MultiArray, topics.policy_weights("ll"),
+                                  lambda m: weights.append(weights_msg.decode(m, "ll")), qos.POLICY_WEIGHTS)
+    seen = [-1, -1]  # newest version seen, the checkpoint's version then
+
+    def newer_than_checkpoint() -> bool:
+        g.check_alive()
+        if weights and weights[-1].version != seen[0] and ckpt.is_file():
+            seen[:] = [weights[-1].version, safe_torch_load(ckpt)["weights_version"]]
+        return seen[0] > seen[1] >= 0
+
+    peer.spin_until(newer_than_checkpoint, 90, "weights newer than the first checkpoint's")
+    n_then = len(peer.actions)  # with the gate, the kill is then mid-run, not mid-delivery of those weights
+    peer.spin_until(lambda: g.check_alive() or len(peer.actions) >= n_then + settle_actions, 60, "more actions")
     g.group.kill("trainer")
-    resumed_from = int(safe_torch_load(ckpt)["env_steps"])
-    assert resumed_from == checkpoint_at
-    n0 = len(peer.actions)
-    deadline = time.monotonic() + 3.0
-    while time.monotonic() < deadline:
-        peer.ex.spin_once(timeout_sec=0.05)
-    during = len(peer.actions) - n0
+    peer.spin_for_messages()
+    saved = safe_torch_load(ckpt)
+    out = {"ckpt_env_steps": int(saved["env_steps"]), "ckpt_version": saved["weights_version"],
+           "dead_version": max(w.version for w in weights), "n_actions": len(peer.actions),
+           "n_metrics": len(peer.metrics), "timeouts_at_kill": peer.latest("sim/action_timeouts", 0.0)}
+    peer.spin_until(lambda: g.check_alive(*(n for n in NODES if n != "trainer")) or while_dead(out), 60,
+                    "the graph while the trainer is dead")
+    out["during"] = len(peer.actions) - out["n_actions"]
     mark = g.group.line_count("trainer")
     g.group.restart("trainer")
-    assert g.group.wait_for_line("trainer", lambda ln: f"resumed at env step {checkpoint_at}" in ln, 60, after=mark)
-    return during, resumed_from
+    assert g.group.wait_for_line("trainer", lambda ln: f"resumed at env step {out['ckpt_env_steps']}," in ln, 60,
+                                 after=mark), g.group.output("trainer")[-3000:]
+    return out
 
 
-# Not strict: whether the restarted trainer falls more than 64 ticks behind depends on the machine's load, so this
-# known bug (issue 5, open) shows in most runs but not all.
-@pytest.mark.xfail(strict=False, reason="trainer node: after a gap of more than TickJoiner.max_ahead (64) ticks "
-                   "(a restart behind a non-gated simulation, or any stall of the trainer) every later state is "
-                   "refused as 'mismatched' (it is compared with the newest state seen before the gap), so the "
-                   "trainer then advances one tick per join_timeout")
+def _check_restarted_run(g: Graph, out: dict, total: int, gated: bool) -> None:
+    """The restarted trainer finished the run; the policies adopted its weights at once and end with its last.
+    Non-gated, states the trainer could not keep up with are lost, and with them the exact end: it stops at
+    the first state at or past ``total``."""
+    assert 300 <= out["ckpt_env_steps"] < total  # (non-gated: a lost state can carry it past 300)
+    assert out["dead_version"] > out["ckpt_version"]  # the restarted trainer's versions start below the held one
+    tr, sel, ll = g.final("trainer"), g.final("skill_selector"), g.final("ll_policy")
+    final = int(safe_torch_load(g.run_dir / "checkpoint.pt")["env_steps"])
+    assert tr["train/env_steps"] == final and (final == total if gated else final >= total)
+    assert sel["skill_selector/weights_version"] == ll["ll_policy/weights_version"] == tr["train/weights_version"]
+    # none of the restarted trainer's weights was refused as not newer than those of the dead one
+    stale = [ln for n in ("skill_selector", "ll_policy") for ln in g.group.output(n).splitlines()
+             if "dropped stale message on '/policy_weights" in ln]
+    assert sel["skill_selector/dropped/policy_weights/hl/stale"] == 0, stale
+    assert ll["ll_policy/dropped/policy_weights/ll/stale"] == 0, stale
+
+
 def test_trainer_restart_non_gated_resumes_while_the_policies_keep_acting(tmp_path, skills, peer):
     def non_gated(plan) -> None:  # the simulation free-runs at 200 ticks/s; the policies act with what they hold
         plan.node("sim_bridge").params.update(step_gate=False, mode="free_run", free_run_rate=200.0)
@@ -355,34 +382,37 @@ def test_trainer_restart_non_gated_resumes_while_the_policies_keep_acting(tmp_pa
     g = Graph(tmp_path, skills, f"total_steps:={total}", "checkpoint_interval:=300", "resume:=true", tweak=non_gated)
     peer.listen("action")
     g.start()
-    try:
-        during, resumed_from = _kill_and_restart_trainer(g, peer, 300)
-        g.wait_trainer_done(peer, 20)
+    try:  # the policies keep acting while the trainer is dead: 200 new actions (1 s of simulation)
+        out = _kill_and_restart_trainer(g, peer, lambda o: len(peer.actions) - o["n_actions"] >= 200, 0)
+        g.wait_trainer_done(peer, 120)
     finally:
         codes = g.stop()
-    assert during >= 300  # ~200 actions/s while the trainer was dead
+    assert out["during"] >= 200
     assert codes == {n: 0 for n in NODES}
-    assert int(safe_torch_load(g.run_dir / "checkpoint.pt")["env_steps"]) == total
-    ll = g.final("ll_policy")
-    assert ll["ll_policy/weights_version"] == g.final("trainer")["train/weights_version"]
+    _check_restarted_run(g, out, total, gated=False)
 
 
-@pytest.mark.xfail(strict=True, reason="trainer node: a restarted trainer grants step_permit from tick -1 "
-                   "(PERMIT_WINDOW ahead of nothing) while sim_bridge is held at the old trainer's higher permit, "
-                   "so the gated graph never moves again")
 def test_trainer_restart_gated_holds_the_sim_then_resumes(tmp_path, skills, peer):
     """With the gate, the simulation holds at the dead trainer's last permit (no ticks, no timeouts, the
-    policies idle) until the restarted trainer grants more."""
+    policies idle) until the restarted trainer, told by ``step_request`` where it stands, grants more."""
     total = 1500
     g = Graph(tmp_path, skills, f"total_steps:={total}", "checkpoint_interval:=300", "resume:=true")
     peer.listen("action")
     g.start()
+
+    def held(o) -> bool:
+        """sim_bridge reported the same tick in its last 5 metrics messages (1 s) since the kill."""
+        sims = [m for m in peer.metrics[o["n_metrics"]:] if "sim/tick" in m]
+        return len(sims) >= 5 and len({m["sim/tick"] for m in sims[-5:]}) == 1
+
     try:
-        during, _ = _kill_and_restart_trainer(g, peer, 300)
-        g.wait_trainer_done(peer, 20)
+        out = _kill_and_restart_trainer(g, peer, held, 20)
+        g.wait_trainer_done(peer, 120)
     finally:
         codes = g.stop()
-    assert during <= 8  # at most the permit window that was granted before the kill
+    assert out["during"] <= 8  # at most the permit window that was granted before the kill
     assert codes == {n: 0 for n in NODES}
-    assert int(safe_torch_load(g.run_dir / "checkpoint.pt")["env_steps"]) == total
-    assert g.final("sim_bridge")["sim/action_timeouts"] == 0
+    _check_restarted_run(g, out, total, gated=True)
+    # no action timeout from the kill on (start-up may cost a few: README, known limitations)
+    timeouts = [ln for ln in g.group.output("sim_bridge").splitlines() if "no action within" in ln]
+    assert g.final("sim_bridge")["sim/action_timeouts"] == out["timeouts_at_kill"], (out, timeouts)

@@ -69,13 +69,14 @@ def test_joiner_emits_steps_in_tick_order_whatever_the_arrival_order():
 
 def test_joiner_drops_a_transition_with_a_missing_or_foreign_piece_never_mis_joins():
     j = TickJoiner(H=1, hierarchical=False, join_timeout=0.5)
-    for p in (S(0, 0, 0), A(0, 0), S(1, 0, 1), S(2, 0, 2), A(2, 0), S(3, 0, 3)):
+    for p in (S(0, 0, 0), A(0, 0), S(1, 0, 1), S(2, 0, 2), S(3, 0, 3)):
         (j.add_state if isinstance(p, S) else j.add_action)(p)
     assert [type(e) for e in j.pop(0.0)] == [Start, Step]  # waits for the action of tick 1
     assert j.pop(0.4) == []
-    late = j.pop(0.6)  # 0.5 s after it started waiting: tick 1's transition is dropped, not joined
-    assert [(e.prev.tick, e.missing) for e in late] == [(1, "action"), (2, None)]
-    assert j.counts["missing_action"] == 1
+    (late,) = j.pop(0.6)  # 0.5 s after it started waiting: tick 1's transition is dropped, not joined
+    assert (late.prev.tick, late.missing) == (1, "action") and j.counts["missing_action"] == 1
+    assert j.add_action(A(2, 0)) == OK
+    assert [(e.prev.tick, e.missing) for e in j.pop(0.6)] == [(2, None)]
     assert j.add_action(A(3, 7)) == OK  # answers tick 3 of another episode: first come ...
     assert j.add_action(A(3, 0)) == DUPLICATE  # ... and the real one is a duplicate
     j.add_state(S(4, 0, 4))
@@ -85,14 +86,51 @@ def test_joiner_drops_a_transition_with_a_missing_or_foreign_piece_never_mis_joi
     assert j.counts["missing_action"] == 2
 
 
+def test_joiner_never_waits_for_a_piece_a_later_one_of_its_kind_has_overtaken():
+    """One publisher per topic, delivered in order: a missing action or skill is lost once a later one came."""
+    j = TickJoiner(H=2, hierarchical=True, join_timeout=10.0)
+    for p in (S(0, 0, 0), A(0, 0), S(1, 0, 1), S(2, 0, 2), S(3, 0, 3), S(4, 0, 4)):
+        (j.add_state if isinstance(p, S) else j.add_action)(p)
+    assert [type(e) for e in j.pop(0.0)] == [Start]  # the skill of tick 0 may still come: waits
+    assert j.waiting == (0, 0.0)
+    for p in (A(1, 0), A(2, 0), Z(2, 0), A(3, 0)):  # the skill of tick 0 never does, the next one did
+        (j.add_action if isinstance(p, A) else j.add_skill)(p)
+    steps = j.pop(0.0)
+    assert [(e.prev.tick, e.missing) for e in steps] == [(0, "skill"), (1, "skill"), (2, None), (3, None)]
+    assert j.counts["missing_skill"] == 2 and j.counts["missing_action"] == 0
+    j.add_state(S(5, 0, 5))
+    j.add_state(S(6, 0, 6))
+    j.add_action(A(5, 0))  # the action of tick 4 was lost
+    assert [(e.prev.tick, e.action, e.missing) for e in j.pop(0.0)] == [(4, None, "action")]
+    assert j.counts["missing_action"] == 1
+
+
+def test_joiner_resyncs_after_a_gap_of_any_size():
+    """A trainer that fell far behind (restarted, stalled) joins again at the next state: a Start, counted."""
+    j = TickJoiner(H=1, hierarchical=False, join_timeout=10.0, max_ahead=64)
+    for t in range(3):
+        j.add_state(S(t, 0, t))
+        j.add_action(A(t, 0))
+    assert [type(e) for e in j.pop(0.0)] == [Start, Step, Step]
+    far = 2 + 1000  # far beyond max_ahead of the newest state
+    assert j.add_action(A(far, 0)) == "mismatched"  # an answer to a state that does not exist (yet)
+    assert j.add_state(S(far, 0, far)) == OK  # the simulation's tick is authoritative
+    assert j.add_action(A(far, 0)) == OK and j.add_state(S(far + 1, 0, far + 1)) == OK
+    ev = j.pop(0.0)  # at once: the states in between never come
+    assert [type(e) for e in ev] == [Start, Step] and (ev[0].state.tick, ev[0].lost) == (far, far - 3)
+    assert ev[1].missing is None and j.counts["lost_states"] == far - 3
+    assert j.counts["unmatched_action"] == 1  # the action of tick 2, whose next state was lost
+
+
 def test_joiner_reports_abandoned_episodes_lost_states_and_unmatched_pieces():
     j = TickJoiner(H=2, hierarchical=True, join_timeout=0.5)
-    for p in (S(0, 0, 0), Z(0, 0), A(0, 0), S(1, 0, 1), A(1, 0), S(2, 1, 0), Z(2, 1), A(2, 1), S(5, 1, 3)):
+    for p in (S(0, 0, 0), Z(0, 0), A(0, 0), S(1, 0, 1), A(1, 0), S(2, 1, 0), Z(2, 1), A(2, 1)):
         (j.add_state if isinstance(p, S) else j.add_action if isinstance(p, A) else j.add_skill)(p)
     ev = j.pop(0.0)
     assert [type(e) for e in ev] == [Start, Step, NewEpisode] and ev[-1].abandoned  # tick 1 was never answered
     assert j.counts["unmatched_action"] == 1  # the action for the abandoned tick 1
-    (gap,) = j.pop(1.0) or j.pop(2.0)
+    j.add_state(S(5, 1, 3))
+    (gap,) = j.pop(0.0)  # ticks 3 and 4 are lost: tick 5 came after them on the same topic
     assert isinstance(gap, Start) and gap.state.tick == 5 and gap.lost == 2 and j.counts["lost_states"] == 2
     assert j.add_skill(Z(6, 1, horizon=3)) == "mismatched"
     assert j.add_action(A(500, 1)) == "mismatched"  # far beyond anything the gate can have granted
@@ -114,6 +152,25 @@ def test_held_weights_refuse_old_versions_and_never_half_load():
     verdict, detail = held.offer(msg(4, bad))
     assert verdict == MISMATCHED and "bias" in detail
     assert torch.equal(net.weight, torch.ones(2, 2)) and held.version == 3 and len(loaded) == 1
+
+
+def test_held_weights_adopt_a_restarted_trainers_weights_at_once():
+    """A restarted trainer continues its version count from its checkpoint, below the held version: its
+    weights (another session) are adopted at once, and from then on only its newer versions."""
+    net = torch.nn.Linear(2, 2)
+    held = HeldWeights("ll", lambda: dict(net.state_dict()), net.load_state_dict)
+
+    def msg(version, until, session, value):
+        sd = {"weight": torch.full((2, 2), value), "bias": torch.zeros(2)}
+        return weights_msg.Weights("ll", version, weights_msg.state_dict_to_bytes(sd), until, session)
+
+    assert held.offer(msg(13, 700, session=1, value=1.0))[0] == APPLIED
+    assert held.offer(msg(7, 420, session=2, value=2.0))[0] == APPLIED  # the restarted trainer
+    assert (held.version, held.session, held.valid_until) == (7, 2, 420)
+    assert torch.equal(net.weight, torch.full((2, 2), 2.0))
+    assert held.ready_for(419, wait_for_weights=True) and not held.ready_for(420, wait_for_weights=True)
+    assert held.offer(msg(7, 460, session=2, value=3.0))[0] == STALE  # within a session: newer only
+    assert held.offer(msg(8, 460, session=2, value=3.0))[0] == APPLIED and held.valid_until == 460
 
 
 def test_policy_yaml_defaults_agree_with_the_trainer():
@@ -347,11 +404,57 @@ def test_ll_policy_free_run_holds_the_skill_and_counts_it(maze, peer, tmp_path):
     assert np.array_equal(p.actions[0].action, ref.act(obs, z0, 1))
 
 
+def error_lines(log: str) -> list[str]:
+    """Log lines of error severity or above, and tracebacks (none belongs in a clean shutdown)."""
+    return [line for line in log.splitlines() if line.startswith(("[FATAL]", "[ERROR]", "Traceback"))]
+
+
+@pytest.mark.parametrize("module,output", [(LL_POLICY, "action"), (SELECTOR, "skill")])
+def test_sigint_while_answering_a_flood_of_states_exits_zero_without_error_lines(maze, peer, tmp_path, module,
+                                                                                 output):
+    """SIGINT lands while the node is inside its state callback (it is kept busy): exit 0, promptly, with
+    its shutdown summary and no FATAL/ERROR line (the EventsExecutor logs an exception that escapes a
+    callback as FATAL, e.g. a KeyboardInterrupt or a publish on the context that SIGINT shut down)."""
+    spec, skills_path, _sm = maze
+    child = Child(node_cmd(module, f"skill_checkpoint:={skills_path}", "wait_for_subscribers:=1", "mode:=free_run",
+                           "wait_for_weights:=false"), tmp_path / "node.log")
+    p = peer("flood_peer", child)
+    answers = p.actions if output == "action" else p.skills
+    obs = make_env(TASK).reset(seed=0)[0]
+    ticks = iter(range(10**9))
+
+    def flooding(cond):
+        """``cond``, checked after publishing 20 more states (faster than the node answers them)."""
+        def check() -> bool:
+            for _ in range(20):
+                t = next(ticks)
+                p.send_state(spec, t, 0, t, obs)
+            return cond()
+        return check
+
+    try:
+        p.listen(output)
+        p.send_spec(spec)
+        wait_matched(p, "state", 1, child)
+        if output == "action":
+            wait_matched(p, "skill", 1, child)
+            p.pub["skill"].publish(skill_msg.encode(0, 0, H, np.full(NZ, 0.5, np.float32)))
+        p.spin_until(flooding(lambda: len(answers) >= 50), 90, f"50 messages on {output}", child)
+    finally:
+        child.proc.send_signal(signal.SIGINT)
+        p.spin_until(flooding(lambda: child.proc.poll() is not None), 30, "the node's exit after SIGINT")
+        rc = child.wait(timeout=30)
+    assert rc == 0, child.log
+    assert "shutting down: " in child.log
+    assert error_lines(child.log) == [], child.log
+
+
 def test_sigint_while_waiting_for_the_simulation_exits_zero(tmp_path):
     child = Child(node_cmd(SELECTOR), tmp_path / "selector.log")
     child.wait_for_output("waiting for the environment description", 90)
     child.proc.send_signal(signal.SIGINT)
     assert child.wait(timeout=30) == 0, child.log
+    assert error_lines(child.log) == [], child.log
 
 
 @pytest.mark.parametrize("module,param,expected", [

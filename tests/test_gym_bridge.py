@@ -28,6 +28,7 @@ from msgs_py import qos, topics
 from msgs_py import reset as reset_msg
 from msgs_py import state as state_msg
 from msgs_py import step_permit as permit_msg
+from msgs_py import step_request as request_msg
 from ros_helpers import Child, spin_until
 
 import gymnasium  # noqa: E402,F401  (a pinned runtime dependency: failing here means a broken venv)
@@ -221,6 +222,14 @@ def test_step_gate_holds_the_clock_and_counts_no_timeout(driver, tmp_path):
             spin_until(d.ex, lambda: sum(m["sim/tick"] == permit for m in d.metrics) >= 4, 30,
                        f"four metrics messages at tick {permit}", child)
             assert max(m["sim/tick"] for m in d.metrics) == permit
+            # the held tick is latched on step_request: a subscriber that comes late still gets it
+            requests: list[int] = []
+            sub = d.node.create_subscription(UInt64, topics.STEP_REQUEST,
+                                             lambda m: requests.append(request_msg.decode(m).next_tick),
+                                             qos.STEP_REQUEST)
+            spin_until(d.ex, lambda: requests, 30, f"the latched step_request at tick {permit}", child)
+            assert requests == [permit + 1]
+            d.node.destroy_subscription(sub)
         d.permit_pub.publish(permit_msg.encode(5))  # a lower permit is harmless (high-water mark)
         spin_until(d.ex, lambda: sum(m["sim/tick"] == 25 for m in d.metrics) >= 6, 30, "still at 25", child)
     finally:

@@ -14,7 +14,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Int64, MultiArrayDimension, String, UInt8MultiArray, UInt64
 
 from msgs_py import MAX_EXACT_INT, DecodeError
-from msgs_py import action, clock, env_spec, metrics, reset, skill, state, step_permit, topics, weights
+from msgs_py import action, clock, env_spec, metrics, reset, skill, state, step_permit, step_request, topics, weights
 from sim_bridge.env_api import EnvSpec
 
 LABELS = ("pos_x", "pos_y", "vel_x")
@@ -99,6 +99,9 @@ def test_reset_permit_clock_round_trip():
     assert reset.decode(wire(reset.encode(None))).seed is None
     assert reset.decode(wire(reset.encode(2**50))).seed == 2**50
     assert step_permit.decode(wire(step_permit.encode(2**60))).up_to_tick == 2**60
+    assert step_request.decode(wire(step_request.encode(2**60 + 1))).next_tick == 2**60 + 1
+    with pytest.raises(ValueError, match="step_request.next_tick"):
+        step_request.encode(-1)
     dt_ns = clock.dt_to_ns(0.01)
     assert dt_ns == 10_000_000
     t = clock.sim_time_ns(2**30 + 1, dt_ns)
@@ -116,7 +119,7 @@ def test_env_spec_round_trip():
 
 def test_topic_names_are_relative_except_clock():
     names = [topics.STATE, topics.ACTION, topics.SKILL, topics.POLICY_WEIGHTS, topics.METRICS, topics.RESET,
-             topics.STEP_PERMIT, topics.ENV_SPEC]
+             topics.STEP_PERMIT, topics.STEP_REQUEST, topics.ENV_SPEC]
     assert all(not n.startswith("/") for n in names) and topics.CLOCK == "/clock"
 
 
@@ -227,6 +230,7 @@ def _weights_msg(label="layout=skill_critic_ros.weights/1 policy=ll version=3", 
     (_weights_msg(label="layout=skill_critic_ros.weights/1 policy=ll version=3 version=4"), "malformed token"),
     (_weights_msg(label="layout=skill_critic_ros.weights/1 policy=ll version=3 valid_until=x"), r"weights\.valid_until"),
     (_weights_msg(label="layout=skill_critic_ros.weights/1 policy=ll version=3 until=4"), "expected keys"),
+    (_weights_msg(label="layout=skill_critic_ros.weights/1 policy=ll session=-1 version=3"), r"weights\.session"),
     (_weights_msg(size=4), r"weights\.layout\.dim\[0\]\.size"),
     (_weights_msg(data=b""), r"weights\.layout\.dim\[0\]\.size"),
 ])
@@ -298,3 +302,18 @@ def test_payload_is_exactly_float64_on_the_wire():
     msg = wire(a_state(tick=2**24 + 1))
     assert isinstance(msg.position, array.array) and msg.position.typecode == "d"
     assert msg.position[0] == 2**24 + 1 and int(np.float32(2**24 + 1)) != 2**24 + 1
+
+
+def test_weights_session_round_trip_and_acceptance_rule():
+    """Versions are ordered within a publisher session; another session's weights (a restarted trainer,
+    whose versions continue from its checkpoint) supersede the held ones whatever their version."""
+    msg = weights.encode("hl", 4, b"abc", valid_until=90, session=2**52)
+    assert "session=4503599627370496 version=4 valid_until=90" in msg.layout.dim[0].label
+    w = weights.decode(wire(msg))
+    assert (w.version, w.valid_until, w.session) == (4, 90, 2**52)
+    assert weights.decode(wire(weights.encode("hl", 4, b"abc"))).session is None
+    assert weights.supersedes(w, None, None)  # nothing held yet
+    assert weights.supersedes(w, 3, 2**52) and not weights.supersedes(w, 4, 2**52)  # same session: newer only
+    assert weights.supersedes(w, 12, 7) and weights.supersedes(w, 12, None)  # another session: at once
+    with pytest.raises(ValueError, match="weights.session"):
+        weights.encode("hl", 4, b"abc", session=-1)

@@ -143,3 +143,31 @@ def test_drop_counter_counts_every_drop_and_rate_limits_the_log():
 def test_make_executor_rejects_unknown_kind():
     with pytest.raises(ValueError, match="SKILL_CRITIC_EXECUTOR"):
         common.make_executor("multi")
+
+
+def test_callbacks_end_quietly_only_once_the_context_is_shut_down():
+    """A callback that fails because SIGINT shut the context down under it is part of the shutdown; while
+    the context is up every exception propagates (a real error must not be hidden)."""
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("quiet_demo", context=ctx)
+    pub = node.create_publisher(JointState, "quiet_demo", 1)
+    calls = []
+
+    def publish(msg):
+        calls.append(msg)
+        if msg is None:
+            raise ValueError("a bug in the callback")
+        pub.publish(JointState())
+
+    cb = common.quiet_at_shutdown(ctx, publish)
+    cb("ok")
+    with pytest.raises(ValueError, match="a bug"):
+        cb(None)
+    rclpy.try_shutdown(context=ctx)
+    with pytest.raises(Exception):
+        publish("after shutdown")  # the raw callback fails: its publisher's context is gone
+    assert cb("after shutdown") is None
+    assert cb(None) is None
+    assert calls == ["ok", None, "after shutdown", "after shutdown", None]
+    node.destroy_node()

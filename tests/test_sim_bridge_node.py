@@ -25,6 +25,7 @@ from msgs_py import qos, topics
 from msgs_py import reset as reset_msg
 from msgs_py import state as state_msg
 from msgs_py import step_permit as permit_msg
+from msgs_py import step_request as request_msg
 from ros_helpers import Child, ros_session, sim_bridge_cmd, spin_until
 from sim_bridge import make_env
 
@@ -203,6 +204,12 @@ def test_step_gate_holds_the_clock(driver, tmp_path):
             spin_until(d.ex, lambda: sum(m["sim/tick"] == permit for m in d.metrics) >= 3, 30,
                        f"three metrics messages at tick {permit}", child)
             assert max(m["sim/tick"] for m in d.metrics) == permit and d.states[-1].tick == permit
+            # a permit giver that subscribes only now (a restarted trainer) learns the tick held back
+            requests: list[int] = []
+            d.node.create_subscription(UInt64, topics.STEP_REQUEST,
+                                       lambda m: requests.append(request_msg.decode(m).next_tick), qos.STEP_REQUEST)
+            spin_until(d.ex, lambda: requests, 30, "the latched step_request", child)
+            assert requests == [permit + 1]
     finally:
         rc = child.stop()
     assert rc == 0

@@ -81,6 +81,30 @@ def test_lockstep_external_reset_and_gate():
     assert ls.permit == 2 and ls.counts["action_timeouts"] == 0
 
 
+def test_gate_announces_each_tick_it_holds_back_once():
+    """newly_held() is what sim_bridge latches on step_request: where a late permit giver must permit from."""
+    ls = lockstep(gate=True)
+    assert ls.newly_held() == 0 and ls.newly_held() is None  # once per tick
+    ls.grant(1)
+    ls.advance(0.0)
+    assert ls.newly_held() is None  # tick 1 is permitted: the gate holds nothing back
+    ls.offer_action(0, 0, A)
+    ls.advance(0.0)
+    assert ls.newly_held() == 2 and ls.newly_held() is None
+    ls.grant(1)  # a permit below the held one (a restarted trainer that knows no tick) changes nothing
+    assert ls.advance(9.0) == [] and ls.newly_held() is None
+    ls.grant(3)
+    ls.offer_action(1, 0, A)
+    (s2,) = ls.advance(9.0)
+    assert s2.tick == 2 and ls.newly_held() is None  # waits for the action of tick 2, not for the gate
+    ls.offer_action(2, 0, A)
+    ls.advance(9.0)
+    assert ls.newly_held() == 4
+    fr = FreeRun(EpisodeRunner(LineEnv(max_episode_steps=100)), initial_seed=0, gate=True)
+    assert fr.tick() == [] and fr.newly_held() == 0
+    assert lockstep(gate=False).newly_held() is None  # no gate: nothing is ever held
+
+
 def test_free_run_holds_latest_action():
     fr = FreeRun(EpisodeRunner(LineEnv(max_episode_steps=100)), initial_seed=0)
     (s0,) = fr.tick()

@@ -233,7 +233,7 @@ class Agent:
         self.hl, self.ll, self.decoder, self.residual, self.flat = hl, ll, decoder, residual, flat
         self.residual_weight = float(residual_weight)
         self.ll_finetune = algo not in ("skill_critic", "reskill")  # warm-up first for these two
-        self._eye = torch.eye(self.H)
+        self._one_hot = torch.eye(self.H).split(1)  # one_hot(k) as (1, H) rows, made once (batch-1 acting)
         self.hl_gen = torch.Generator().manual_seed(int(seed) * 2 + 11)
         self.ll_gen = torch.Generator().manual_seed(int(seed) * 2 + 12)
         expected = {
@@ -294,10 +294,7 @@ class Agent:
         return self.hl is not None
 
     def _obs_tensor(self, obs: np.ndarray) -> torch.Tensor:
-        obs = np.asarray(obs, np.float32)
-        if obs.shape != (self.obs_dim,) or not np.isfinite(obs).all():
-            raise ValueError(f"observation must be {self.obs_dim} finite numbers, got shape {obs.shape}")
-        return torch.tensor(obs).reshape(1, self.obs_dim)  # a copy: the caller may reuse or freeze its array
+        return _row_tensor(obs, self.obs_dim, "observation")
 
     # ------------------------------------------------------------------ acting
     @torch.inference_mode()
@@ -317,11 +314,8 @@ class Agent:
             return a[0].numpy()
         if not 0 <= int(k) < self.H:
             raise ValueError(f"time index k = {k} outside [0, {self.H})")
-        z = np.asarray(z, np.float32)
-        if z.shape != (self.nz,) or not np.isfinite(z).all():
-            raise ValueError(f"skill z must be {self.nz} finite numbers, got shape {z.shape}")
-        zt = torch.tensor(z).reshape(1, self.nz)
-        oh = self._eye[int(k)].unsqueeze(0)  # one_hot(k)
+        zt = _row_tensor(z, self.nz, "skill z")
+        oh = self._one_hot[int(k)]
         if self.ll is not None:  # skill_critic; during the warm-up: the mean (= decoder mean)
             mean, log_std = self.ll(o, zt, oh)
             u = mean if deterministic or not self.ll_finetune else sample_gaussian(mean, log_std, self.ll_gen)
@@ -377,6 +371,16 @@ class Agent:
         self.ll_gen.set_state(state["ll_gen"])
 
 
+
+
+def _row_tensor(values, n: int, what: str) -> torch.Tensor:
+    """A (1, n) float32 tensor of its own memory (the caller may reuse or freeze its array); ValueError
+    unless ``values`` are n finite numbers. np.array copies, torch.from_numpy wraps the copy (cheaper
+    than torch.tensor's copy at batch 1)."""
+    arr = np.array(values, np.float32)
+    if arr.shape != (n,) or not np.isfinite(arr).all():
+        raise ValueError(f"{what} must be {n} finite numbers, got shape {arr.shape}")
+    return torch.from_numpy(arr).reshape(1, n)
 
 
 def _load_prefixed(module: torch.nn.Module, prefix: str, state: Mapping[str, torch.Tensor]) -> None:

@@ -149,8 +149,9 @@ class FeatureMLP(nn.Module):
         """Selected observation features mapped from the obs bounds to [-1, 1], (B, F)."""
         if obs.shape[-1] != self.obs_dim:
             raise ValueError(f"FeatureMLP expects full observations of size {self.obs_dim}, got {tuple(obs.shape)}")
-        idx = self.feature_idx
-        return (obs.index_select(-1, idx) - self._centre[idx]) / self._half_range[idx]
+        # normalise, then select: per selected element the same float32 operations as selecting first,
+        # without indexing the two bound buffers on every call (they dominated batch-1 inference here)
+        return ((obs - self._centre) / self._half_range).index_select(-1, self.feature_idx)
 
     def forward(self, obs: torch.Tensor, *extras: torch.Tensor) -> torch.Tensor:
         parts = [self.features(obs), *extras]

@@ -11,14 +11,22 @@
   SIGTERM, exit 2 with the parameter's name and allowed range on a bad parameter. Nodes spin on rclpy's
   EventsExecutor driven by a spin_once() loop (lockstep ticks/s: benchmarks/lockstep_rate.py; about 1.4x
   the SingleThreadedExecutor here); ``SKILL_CRITIC_EXECUTOR=single`` switches back.
+- Clean shutdown: rclpy's signal handler shuts the context down from its own thread, so a callback may
+  be running when it goes. A first SIGINT therefore never raises KeyboardInterrupt (which would abort
+  that callback at an arbitrary bytecode: the EventsExecutor logs it as FATAL), and every callback of a
+  ``ParamNode`` that fails because the context went away under it ends quietly.
 - :func:`log_startup`: one line with mode, topics and parameters.
 - :class:`DropCounter`: log (rate-limited), count and drop malformed or stale messages.
 """
 from __future__ import annotations
 
+import atexit
+import gc
 import math
 import os
+import signal
 import sys
+import threading
 import time
 from collections import Counter
 from typing import Any, Callable, Sequence
@@ -114,6 +122,32 @@ class ParamNode(Node):
         self.schema = tuple(schema)
         self.params = declare_params(self, schema, values)
 
+    def create_subscription(self, msg_type, topic, callback, *args, **kwargs):
+        return super().create_subscription(msg_type, topic, quiet_at_shutdown(self.context, callback), *args, **kwargs)
+
+    def create_timer(self, timer_period_sec, callback, *args, **kwargs):
+        return super().create_timer(timer_period_sec, quiet_at_shutdown(self.context, callback), *args, **kwargs)
+
+
+def quiet_at_shutdown(context, callback: Callable) -> Callable:
+    """``callback``, except that an exception raised once ``context`` is shut down ends it quietly.
+
+    SIGINT shuts the context down from rclpy's signal thread, possibly while the callback runs; its next
+    publish then raises (the publisher's context is gone). That is part of the shutdown, not an error to
+    log (the EventsExecutor logs every escaping exception as FATAL). While the context is up, exceptions
+    propagate as before.
+    """
+
+    def run(*args):
+        try:
+            return callback(*args)
+        except Exception:
+            if context.ok():
+                raise
+            return None
+
+    return run
+
 
 def format_help(prog: str, node_name: str, schema: Sequence[Param], description: str = "") -> str:
     """Usage text: how to pass parameters and every parameter with its default and allowed values."""
@@ -152,15 +186,18 @@ def make_executor(kind: str | None = None):
     raise ValueError(f"SKILL_CRITIC_EXECUTOR = {kind!r}: allowed 'single' or 'events'")
 
 
+SPIN_TIMEOUT_S = 0.1  # bounds the time a node may take to notice a shutdown while nothing arrives
+
+
 def spin(executor) -> None:
     """Spin until the context shuts down (SIGINT/SIGTERM). A spin_once() loop for both executors (the
     EventsExecutor's spin() does not return on shutdown in this rclpy wheel); spin_once blocks until the
-    next event, the 1 s timeout only bounds the time to notice a shutdown. An exception raised by a
-    callback that ran while the context was being shut down (e.g. publishing on a publisher whose context
-    is gone) is part of the shutdown, not an error; any other exception propagates."""
+    next event or SPIN_TIMEOUT_S. An exception raised by a callback that ran while the context was being
+    shut down (e.g. publishing on a publisher whose context is gone) is part of the shutdown, not an
+    error; any other exception propagates."""
     while rclpy.ok():
         try:
-            executor.spin_once(timeout_sec=1.0)
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
         except ExternalShutdownException:
             return
         except Exception:
@@ -176,7 +213,10 @@ def run_node(node_factory: Callable[[list[str]], Node], argv: Sequence[str] | No
     ``node_factory(argv)`` builds the node (after ``rclpy.init``). ``--help`` prints ``help_text()`` and
     returns 0 without starting ROS. A ``ParamError`` at construction prints the message (it names the
     parameter and its allowed range) and returns 2. SIGINT/SIGTERM (rclpy's handler shuts the context
-    down, spin raises ExternalShutdownException) and KeyboardInterrupt end the node cleanly with 0.
+    down, spin raises ExternalShutdownException or returns) end the node cleanly with 0, also when the
+    shutdown makes the node's construction fail (it may block, e.g. waiting for env_spec); the first
+    SIGINT lets the running callback finish (:class:`_FirstSigintOnly`), a second one raises
+    KeyboardInterrupt.
     Executor: :func:`make_executor` (never the MultiThreadedExecutor, which stalls in this wheel, rclpy#1452).
     """
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -188,9 +228,14 @@ def run_node(node_factory: Callable[[list[str]], Node], argv: Sequence[str] | No
     except ParamError as e:
         print(f"{prog}: {e}", file=sys.stderr)
         return EXIT_BAD_PARAM
-    rclpy.init(args=[prog, *argv])
+    sigint = _FirstSigintOnly()
+    # Exit promptly: freeze the heap at exit, so the interpreter's final collections skip it (over torch's
+    # objects they took ~1 s of a policy node's exit, 0.25 s without them); the process ends anyway.
+    atexit.register(gc.freeze)
     node = executor = None
     try:
+        rclpy.init(args=[prog, *argv])
+        sigint.armed = True
         try:
             node = node_factory(argv)
         except ParamError as e:
@@ -201,13 +246,47 @@ def run_node(node_factory: Callable[[list[str]], Node], argv: Sequence[str] | No
         spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if not sigint.armed or rclpy.ok():
+            raise
+        # the context was shut down under the start-up (e.g. while waiting for env_spec): a clean exit
     finally:
         if executor is not None:
             executor.shutdown(timeout_sec=0.0)
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        rclpy.try_shutdown()  # also uninstalls rclpy's signal handlers
+        sigint.restore()
     return EXIT_OK
+
+
+class _FirstSigintOnly:
+    """The Python-level SIGINT handler of a node, installed before ``rclpy.init``, which puts rclpy's own
+    handler on top of it: rclpy's handler shuts the context down, then calls this one.
+
+    Python's default raises KeyboardInterrupt at whatever bytecode the main thread is running: inside a
+    callback (the callback is left half done and the EventsExecutor logs it as FATAL) or inside the
+    teardown. So, once rclpy's handler is in place (``armed``), the first SIGINT only counts: the spin
+    loop sees the context shut down. A second SIGINT raises KeyboardInterrupt, for a callback that does
+    not return; so does one that comes before ``rclpy.init`` has installed its handler.
+    """
+
+    def __init__(self) -> None:
+        self.armed = False
+        self.count = 0
+        self.previous = None
+        self.installed = threading.current_thread() is threading.main_thread()  # Python's rule for handlers
+        if self.installed:
+            self.previous = signal.signal(signal.SIGINT, self)
+
+    def __call__(self, signum, frame) -> None:
+        self.count += 1
+        if not self.armed or self.count > 1:
+            raise KeyboardInterrupt
+
+    def restore(self) -> None:
+        if self.installed:
+            signal.signal(signal.SIGINT, self.previous)
 
 
 # ------------------------------------------------------------------------------------------- logging ---

@@ -12,8 +12,9 @@ parameter, exit 2), builds its Agent, creates its output publisher and subscribe
 that publisher has ``wait_for_subscribers`` matched subscriptions, so sim_bridge (which waits for its
 ``state`` subscribers) cannot publish tick 0 before this node's answer can reach everyone.
 
-Weights (``policy_weights/<hl|ll>``, latched, versioned): versions not newer than the held one are
-dropped as stale. A message with ``valid_until`` may act only on states whose env-step index
+Weights (``policy_weights/<hl|ll>``, latched, versioned): versions not newer than the held one of the
+same publisher session are dropped as stale; another session's weights (a restarted trainer) are adopted
+at once. A message with ``valid_until`` may act only on states whose env-step index
 n = tick - episode is below it (``msgs_py.weights``); in ``mode: lockstep`` a state that needs newer
 weights (or, in ll_policy, a skill that has not arrived yet) is kept as the one pending state and
 answered when they arrive; a newer state makes it stale. In ``mode: free_run`` the node answers at once
@@ -91,21 +92,24 @@ class HeldWeights:
         self.policy = policy
         self._current, self._load = current, load
         self.version: int | None = None  # None: the initial / checkpoint weights
+        self.session: int | None = None  # publisher session of the held weights (msgs_py.weights)
         self.valid_until: int | None = None
         self.received = False
 
     def offer(self, w: weights_msg.Weights) -> tuple[str, str]:
-        """Adopt newer weights; (verdict, detail): APPLIED, STALE (not newer) or MISMATCHED (do not fit).
-        Raises DecodeError if the payload is not a loadable state dict."""
-        if self.version is not None and w.version <= self.version:
-            return STALE, f"version {w.version} is not newer than the held version {self.version}"
+        """Adopt newer weights, or any from another publisher session (a restarted trainer:
+        ``weights_msg.supersedes``); (verdict, detail): APPLIED, STALE (not newer) or MISMATCHED (do not
+        fit). Raises DecodeError if the payload is not a loadable state dict."""
+        if not weights_msg.supersedes(w, self.version, self.session):
+            return STALE, (f"version {w.version} is not newer than the held version {self.version} of "
+                           f"session {w.session}")
         sd = weights_msg.bytes_to_state_dict(w.payload)
         try:
             check_fits(self._current(), sd, f"{self.policy} weights version {w.version}")
             self._load(sd)
         except CheckpointMismatchError as e:
             return MISMATCHED, str(e)
-        self.version, self.valid_until, self.received = w.version, w.valid_until, True
+        self.version, self.session, self.valid_until, self.received = w.version, w.session, w.valid_until, True
         return APPLIED, ""
 
     def ready_for(self, env_step: int, wait_for_weights: bool) -> bool:
@@ -249,9 +253,9 @@ class PolicyNode(ParamNode):
         self.drops.declare(topic, ("malformed",))
         sub = self.create_subscription(String, topics.ENV_SPEC, self.drops.guard(topic, env_spec_msg.decode, got.append),
                                        qos.ENV_SPEC)
+        ex = SingleThreadedExecutor(context=self.context)  # before the log line: a SIGINT sent on seeing it
+        ex.add_node(self)  # then finds the executor made (run_node exits 0 either way)
         self.get_logger().info(f"waiting for the environment description on '{topic}'")
-        ex = SingleThreadedExecutor(context=self.context)
-        ex.add_node(self)
         try:
             while not got:
                 ex.spin_once(timeout_sec=0.5)

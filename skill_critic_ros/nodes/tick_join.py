@@ -13,10 +13,19 @@ state, strictly in tick order:
 - :class:`NewEpisode`: ``state`` is step 0 of a new episode; ``abandoned`` if prev was not terminal (an
   external reset), so the skill in progress must be discarded.
 
-A piece is declared missing only after the head of the queue has waited ``join_timeout`` seconds for it
-(measured across :meth:`TickJoiner.pop` calls, so time spent elsewhere, e.g. evaluating, never counts).
-Pieces that can never be used (an action for a terminal or abandoned state, a skill no tick refers to)
-are counted as unmatched when the cursor passes them.
+Each topic has one publisher and delivers its messages in order, so a state, action or skill that is not
+here while a later one of its kind is has been lost (a KEEP_LAST queue overflowed, or it was sent before
+this node subscribed) and is never waited for. Otherwise a missing piece is declared missing after the
+head of the queue has waited ``join_timeout`` seconds for it (measured across :meth:`TickJoiner.pop`
+calls, so time spent elsewhere, e.g. evaluating, never counts). Pieces that can never be used (an action
+for a terminal or abandoned state, a skill no tick refers to) are counted as unmatched when the cursor
+passes them.
+
+A gap in the states, of any size (the trainer fell behind a free-running simulation, stalled, or was
+restarted), is a resync: the first state after it is a :class:`Start` with the number of states lost,
+counted in ``lost_states``. The simulation's tick is authoritative, so a state is never refused for being
+far ahead; only actions and skills more than ``max_ahead`` ticks beyond the newest state are (they answer
+states that do not exist yet).
 """
 from __future__ import annotations
 
@@ -57,8 +66,9 @@ class TickJoiner:
         H: skill horizon (1 for flat algorithms).
         hierarchical: whether steps need a skill.
         join_timeout: seconds the head of the queue waits for a missing piece (or state) before giving up.
-        max_ahead: pieces more than this many ticks beyond the newest state are refused (``mismatched``):
-            with the trainer's step gate nothing legitimate is that far ahead, and the buffers stay bounded.
+        max_ahead: actions and skills more than this many ticks beyond the newest state are refused
+            (``mismatched``): with the trainer's step gate nothing legitimate is that far ahead, and the
+            buffers stay bounded. States are never refused for it (a gap is a resync, module docstring).
     """
 
     def __init__(self, H: int, hierarchical: bool, join_timeout: float, max_ahead: int = 64) -> None:
@@ -84,8 +94,6 @@ class TickJoiner:
             return STALE
         if s.tick in self._states:
             return DUPLICATE
-        if self._ahead(s.tick):
-            return MISMATCHED
         self._states[s.tick] = s
         self._newest = max(self._newest, s.tick)
         return OK
@@ -113,11 +121,12 @@ class TickJoiner:
         return OK
 
     # --------------------------------------------------------------------------------- output ---
-    def _overdue(self, tick: int, now: float) -> bool:
-        """Has the head (waiting for something at ``tick``) waited ``join_timeout``? Starts the clock."""
+    def _given_up(self, tick: int, now: float, overtaken: bool) -> bool:
+        """Is the piece the head waits for (at ``tick``) lost? Yes if ``overtaken`` (a later one of its kind
+        arrived: it never will) or once the head has waited ``join_timeout``. Starts the clock."""
         if self._waiting is None or self._waiting[0] != tick:
             self._waiting = (tick, now)
-        return now - self._waiting[1] >= self.join_timeout
+        return overtaken or now - self._waiting[1] >= self.join_timeout
 
     def pop(self, now: float, limit: int | None = None) -> list:
         """Events that are decided now, in tick order (at most ``limit``)."""
@@ -141,9 +150,7 @@ class TickJoiner:
         if nxt is None:
             if not self._states:
                 return None
-            later = min(self._states)
-            if not self._overdue(cur.tick + 1, now):
-                return None
+            later = min(self._states)  # a later state arrived: the ones in between are lost (resync)
             lost = later - cur.tick - 1
             self.counts["lost_states"] += lost
             return Start(self._states[later], lost)
@@ -163,9 +170,10 @@ class TickJoiner:
             if skill is not None and skill.episode != cur.episode:
                 skill = None
         missing = "action" if action is None else ("skill" if self.hierarchical and skill is None else None)
-        if missing is not None and not self._overdue(cur.tick, now):
-            return None  # wait for the piece
         if missing is not None:
+            pieces, tick = (self._actions, cur.tick) if missing == "action" else (self._skills, cur.tick - k)
+            if not self._given_up(cur.tick, now, overtaken=any(x > tick for x in pieces)):
+                return None  # wait for the piece
             self.counts[f"missing_{missing}"] += 1
         if action is not None:
             del self._actions[cur.tick]

@@ -28,6 +28,13 @@ Why a run through the graph follows the runner's learning curve exactly, whateve
 
 Env steps: the env-step index of a state is n = tick - episode (``msgs_py.weights.env_step_index``), so
 the schedule follows the simulation's env steps even when a transition is dropped.
+
+Restart (``resume: true``) while the rest of the graph runs on: the node resumes from its checkpoint and
+anchors the checkpoint's env steps at the first state it sees (``_anchor_at``). Its weights carry a new
+``session`` (this process's start time), so the policy nodes adopt them at once although their versions
+continue from the checkpoint, below what the dead trainer published after it. With the gate, sim_bridge is
+held at the dead trainer's last permit and its held state was published before this node subscribed; the
+latched ``step_request`` says which tick it waits for, and the first permits are granted from there.
 """
 from __future__ import annotations
 
@@ -52,6 +59,7 @@ from msgs_py import qos, topics
 from msgs_py import skill as skill_msg
 from msgs_py import state as state_msg
 from msgs_py import step_permit as permit_msg
+from msgs_py import step_request as request_msg
 from msgs_py import weights as weights_msg
 from sim_bridge.env_api import episode_seed
 from skill_critic_ros.config import ParamError
@@ -97,6 +105,7 @@ class Trainer(ParamNode):
         self.ckpt_path = self.run_dir / CHECKPOINT_NAME
         self.env_steps = 0
         self.version = -1  # of the last published weights
+        self.session = time.time_ns() // 1000  # weights session: this process's start time (us since the epoch)
         resumed = self._maybe_resume()
         self.metrics_log = MetricLogger(self.run_dir, tensorboard=cfg.tensorboard)
         if resumed:
@@ -117,6 +126,7 @@ class Trainer(ParamNode):
         self._spec_ok = False
         self._done = False
         self._permit = -1
+        self._sim_next: int | None = None  # the tick sim_bridge's gate holds back (step_request)
         self._stats: EpisodeStats | None = None
         self.last_metrics: dict[str, float] = {}
         self.last_eval: dict[str, float] = {}
@@ -150,6 +160,10 @@ class Trainer(ParamNode):
         self.create_subscription(String, topics.ENV_SPEC, self.drops.guard(spec_topic, env_spec_msg.decode,
                                                                           self._on_env_spec), qos.ENV_SPEC)
         self.drops.declare(spec_topic, ("malformed",))
+        request_topic = self.resolve_topic_name(topics.STEP_REQUEST)
+        self.create_subscription(UInt64, topics.STEP_REQUEST, self.drops.guard(
+            request_topic, request_msg.decode, self._on_step_request), qos.STEP_REQUEST)
+        self.drops.declare(request_topic, ("malformed",))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(max(cfg.join_timeout / 4.0, 0.005), self._watchdog, clock=steady)
         if cfg.metrics_period > 0:
@@ -211,6 +225,10 @@ class Trainer(ParamNode):
             self._spec_ok = True
             self.get_logger().info(f"simulation '{info.spec.name}' v{info.spec.version} matches the task")
             self._grant()
+
+    def _on_step_request(self, r: request_msg.StepRequest) -> None:
+        self._sim_next = r.next_tick
+        self._grant()
 
     def _offer(self, topic: str, verdict: str, what: str) -> None:
         if verdict != OK:
@@ -337,7 +355,8 @@ class Trainer(ParamNode):
         agent = self.learner.agent
         for policy, pub in self._weights_pub.items():
             sd = agent.hl_state_dict() if policy == "hl" else agent.ll_state_dict()
-            pub.publish(weights_msg.encode(policy, self.version, weights_msg.state_dict_to_bytes(sd), until))
+            pub.publish(weights_msg.encode(policy, self.version, weights_msg.state_dict_to_bytes(sd), until,
+                                           self.session))
 
     def _next_barrier(self, n: int) -> int:
         """The next env-step count (> n) at which this node must have processed everything before it."""
@@ -347,11 +366,16 @@ class Trainer(ParamNode):
         return min(x for x in out if x > n)
 
     def _grant(self) -> None:
-        """step_permit: up to PERMIT_WINDOW ticks past the last processed state, never past a barrier."""
+        """step_permit: up to PERMIT_WINDOW ticks past the last processed state, never past a barrier.
+        Before the first state: past the tick before the one sim_bridge holds back (step_request; -1 for a
+        fresh simulation), so a restarted trainer releases a simulation its predecessor left held."""
         if not self._spec_ok or self._done:
             return
         cur = self.joiner.cursor
-        last = -1 if cur is None else cur.tick
+        if cur is not None:
+            last = cur.tick
+        else:
+            last = -1 if self._sim_next is None else self._sim_next - 1
         ahead = max(1, min(PERMIT_WINDOW, self._next_barrier(self.env_steps) - self.env_steps - 1))
         permit = last + ahead
         if permit > self._permit:
