@@ -189,8 +189,9 @@ class SimBridge(ParamNode):
             self._logged_timeouts = timeouts
         self._announce_hold()
         if self._started and not sched.gate_open():
+            # normal while training (the trainer paces the simulation): info, at most every 10 s
             self._warn_every("gate", 10.0, f"step gate: waiting for a step_permit >= {sched.runner.next_tick} "
-                                   f"(have {sched.permit})")
+                                   f"(have {sched.permit})", info=True)
 
     def _free_run_tick(self) -> None:
         if self._started:
