@@ -193,6 +193,7 @@ def plot_curves(groups: dict, task: str, path: Path, title: str) -> Path:
 
     fig, axes = plt.subplots(1, len(CURVE_PANELS), figsize=(5.2 * len(CURVE_PANELS), 3.8))
     for ax, (key, name) in zip(axes, CURVE_PANELS):
+        drawn = 0
         for (t, variant, pipe), runs in groups.items():
             if t != task:
                 continue
@@ -200,6 +201,7 @@ def plot_curves(groups: dict, task: str, path: Path, title: str) -> Path:
             if not len(steps):
                 ax.plot([], [], label=f"{label(variant, pipe)} (never)")
                 continue
+            drawn += 1
             (line,) = ax.plot(steps, mean, "-o", ms=3, lw=1.5, label=f"{label(variant, pipe)} (n={len(runs)})")
             ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
         ax.set_xlabel("env steps")
@@ -207,6 +209,10 @@ def plot_curves(groups: dict, task: str, path: Path, title: str) -> Path:
         ax.grid(alpha=0.3)
         if key == "eval/time_to_goal":
             ax.set_title("only evaluations that reached the goal", fontsize=8)
+            if not drawn:  # an empty panel with a meaningless axis would look like a plotting error
+                ax.text(0.5, 0.5, "no evaluation reached the goal", ha="center", va="center",
+                        transform=ax.transAxes, fontsize=10, color="0.4")
+                ax.set_xticks([]), ax.set_yticks([])
     axes[0].legend(fontsize=8)
     fig.suptitle(f"{title}: {task} (mean over seeds, shaded min-max)")
     fig.tight_layout()
