@@ -30,7 +30,7 @@ from msgs_py import skill as skill_msg
 from msgs_py import state as state_msg
 from msgs_py import weights as weights_msg
 from sim_bridge import make_env
-from skill_critic_ros import bringup
+from skill_critic_ros import bringup, config
 from skill_critic_ros.core.io import safe_torch_load
 from skill_critic_ros.procman import ProcessGroup, ProcSpec
 
@@ -239,7 +239,16 @@ def test_malformed_non_finite_and_stale_messages_on_every_input_are_counted(tmp_
 # ------------------------------------------------------------------------- reset mid-skill ---
 def test_a_reset_inside_a_skill_restarts_the_skill_with_the_episode(tmp_path, skills_h10, peer):
     H, total = 10, 500
-    g = Graph(tmp_path, skills_h10, f"total_steps:={total}", "checkpoint_replay:=true")
+
+    def wait_for_the_peer(plan) -> None:
+        """Tick 0 only once the peer's state and skill subscriptions are matched too (under load its
+        discovery can take longer than the first skills of episode 0)."""
+        sim = plan.node("sim_bridge").params
+        sim["wait_for_subscribers"] += 1
+        selector_default = config.load_yaml_section(config.params_dir() / "skill_selector.yaml", "skill_selector")
+        plan.node("skill_selector").params["wait_for_subscribers"] = selector_default["wait_for_subscribers"] + 1
+
+    g = Graph(tmp_path, skills_h10, f"total_steps:={total}", "checkpoint_replay:=true", tweak=wait_for_the_peer)
     peer.listen("state", "skill")
     sent = []
 
@@ -265,9 +274,8 @@ def test_a_reset_inside_a_skill_restarts_the_skill_with_the_episode(tmp_path, sk
     # many ticks that is depends on the machine's load, so the checks below are made against the skill that
     # was actually cut (the one holding the abandoned state).
     assert last.step >= sent[0]
-    cut_skill_step = (last.step // H) * H
     ep0_skills = [sk.tick for sk in peer.skills if sk.episode == 0]
-    assert ep0_skills[-1] == states[0].tick + cut_skill_step  # no skill of episode 0 after the cut one
+    assert max(ep0_skills) == last.tick - last.step % H  # no skill of episode 0 after the cut one
     new = next(sk for sk in peer.skills if sk.episode == 1)
     assert new.tick == first.tick  # the next skill starts at step 0 of the new episode
     tr = g.final("trainer")
@@ -287,8 +295,11 @@ def test_a_reset_inside_a_skill_restarts_the_skill_with_the_episode(tmp_path, sk
 # ----------------------------------------------------------------------- policy node restart ---
 def test_a_restarted_policy_node_gets_the_newest_weights_at_once(tmp_path, skills, peer):
     """ll_policy is killed right after a weight sync and restarted: it acts again before the trainer has
-    published anything newer, so the weights it acts with came from the latched topic."""
-    g = Graph(tmp_path, skills, "total_steps:=1500", "sim_bridge.action_timeout:=0.3")
+    published anything newer, so the weights it acts with came from the latched topic (it acts only with
+    weights from the topic). Sync points at 150 (the warm-up's end), 600 and 1200: killed after the one at
+    600, the next is 600 env steps away, which a graph without its LL policy (a 0.3 s action timeout per
+    tick) needs minutes for, so however slowly the node restarts, newer weights cannot come first."""
+    g = Graph(tmp_path, skills, "total_steps:=1500", "policy_sync_interval:=600", "sim_bridge.action_timeout:=0.3")
     got: list[tuple[float, weights_msg.Weights]] = []
     peer.node.create_subscription(UInt8MultiArray, topics.policy_weights("ll"),
                                   lambda m: got.append((time.monotonic(), weights_msg.decode(m, "ll"))),
@@ -296,7 +307,7 @@ def test_a_restarted_policy_node_gets_the_newest_weights_at_once(tmp_path, skill
     peer.listen("action")
     g.start()
     try:
-        peer.spin_until(lambda: g.check_alive() or any(w.version >= 3 for _, w in got), 90, "weights version 3")
+        peer.spin_until(lambda: g.check_alive() or any(w.version >= 2 for _, w in got), 90, "weights version 2")
         version = max(w.version for _, w in got)
         g.group.kill("ll_policy")
         killed_at = time.monotonic()
