@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from std_msgs.msg import UInt64
 
 from msgs_py._labelled import DecodeError
+from msgs_py._uint64 import decode_tick, encode_tick
 
 KIND = "step_permit"
 
@@ -23,15 +24,11 @@ class StepPermit:
 
 
 def encode(up_to_tick: int) -> UInt64:
-    if isinstance(up_to_tick, bool) or not isinstance(up_to_tick, int) or not 0 <= up_to_tick < 2**64:
-        raise ValueError(f"{KIND}.up_to_tick = {up_to_tick!r}: allowed int in [0, 2^64)")
-    return UInt64(data=up_to_tick)
+    return encode_tick(KIND, "up_to_tick", up_to_tick)
 
 
 def decode(msg) -> StepPermit:
-    if not isinstance(msg, UInt64):
-        raise DecodeError(f"{KIND}: expected std_msgs/msg/UInt64, got {type(msg).__name__}")
-    return StepPermit(int(msg.data))
+    return StepPermit(decode_tick(KIND, msg))
 
 
 __all__ = ["StepPermit", "encode", "decode", "DecodeError"]

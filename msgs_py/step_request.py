@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from std_msgs.msg import UInt64
 
 from msgs_py._labelled import DecodeError
+from msgs_py._uint64 import decode_tick, encode_tick
 
 KIND = "step_request"
 
@@ -25,15 +26,11 @@ class StepRequest:
 
 
 def encode(next_tick: int) -> UInt64:
-    if isinstance(next_tick, bool) or not isinstance(next_tick, int) or not 0 <= next_tick < 2**64:
-        raise ValueError(f"{KIND}.next_tick = {next_tick!r}: allowed int in [0, 2^64)")
-    return UInt64(data=next_tick)
+    return encode_tick(KIND, "next_tick", next_tick)
 
 
 def decode(msg) -> StepRequest:
-    if not isinstance(msg, UInt64):
-        raise DecodeError(f"{KIND}: expected std_msgs/msg/UInt64, got {type(msg).__name__}")
-    return StepRequest(int(msg.data))
+    return StepRequest(decode_tick(KIND, msg))
 
 
 __all__ = ["StepRequest", "encode", "decode", "DecodeError"]
