@@ -85,11 +85,12 @@ def test_ll_untouched_during_warmup_then_fine_tuned():
     assert all(torch.equal(a, b) for a, b in zip(ll_policy, _params(learner.ll.policy)))
     assert all(torch.equal(a, b) for a, b in zip(ll_critic, _params(learner.ll.critic)))
     assert not all(torch.equal(a, b) for a, b in zip(hl_policy, _params(learner.hl.policy)))
-    # during the warm-up the agent acts with the decoder mean
+    # during the warm-up the agent acts with the decoder mean, exactly (not only up to rounding)
     obs, z, k = _inputs(env.spec, n=1)
     assert not learner.agent.ll_finetune
     a = learner.agent.act(obs[0].numpy(), z[0].numpy(), int(k[0]))
-    np.testing.assert_allclose(a, torch.tanh(sm.decode(obs, z, k))[0].detach().numpy(), atol=1e-6)
+    with torch.no_grad():
+        assert np.array_equal(a, torch.tanh(sm.decode(obs, z, k))[0].numpy())
     # warm-up over: the LL trains and the agent samples from its policy
     learner.updates_due(60)
     assert learner.agent.ll_finetune
@@ -97,6 +98,29 @@ def test_ll_untouched_during_warmup_then_fine_tuned():
     assert n_ll > 0
     learner.update(n_hl, n_ll)
     assert not all(torch.equal(a, b) for a, b in zip(ll_policy, _params(learner.ll.policy)))
+
+
+def test_skill_critic_warmup_is_spirl_bit_for_bit():
+    """Alg. 1 lines 1-13: during the HL warm-up Skill-Critic is SPiRL (the LL at the decoder mean, the same
+    HL updates), so with one seed both collect the same data and learn the same HL, to the last bit. The
+    two methods then differ only by what the joint phase adds. (The widened LL policy equals the decoder
+    only up to float rounding, which would let the runs drift apart chaotically.)"""
+    env_sc, env_sp = ToyPointEnv(max_episode_steps=20), ToyPointEnv(max_episode_steps=20)
+    sm = tiny_skill_model(env_sc.spec, H=H, nz=NZ)
+    sc = Learner(tiny_cfg("skill_critic", hl_warmup_steps=1000, learning_starts=8), env_sc.spec, sm)
+    sp = Learner(tiny_cfg("spirl", hl_warmup_steps=1000, learning_starts=8), env_sp.spec, sm)
+    m_sc, m_sp = _collect(sc, env_sc, 150), _collect(sp, env_sp, 150)
+    assert sc.hl.updates == sp.hl.updates > 0 and sc.ll.updates == 0
+    assert len(sc.replay_hl) == len(sp.replay_hl) > 0
+    for name in sc.replay_hl.fields:
+        assert np.array_equal(sc.replay_hl.column(name), sp.replay_hl.column(name)), name
+    a, b = sc.hl.state_dict(), sp.hl.state_dict()
+    for part in ("policy", "critic", "critic_target"):
+        assert a[part].keys() == b[part].keys()
+        assert all(torch.equal(a[part][n], b[part][n]) for n in a[part]), part
+    assert torch.equal(a["log_alpha"], b["log_alpha"])
+    hl_keys = [key for key in m_sp if key.startswith("hl/")]
+    assert hl_keys and all(float(m_sc[key]) == float(m_sp[key]) for key in hl_keys)
 
 
 def test_dual_descent_moves_alpha_towards_the_target():

@@ -226,11 +226,19 @@ class Agent:
         decoder=None,
         residual: ResidualPolicy | None = None,
         flat: FlatActor | None = None,
+        warmup_decoder=None,
         residual_weight: float = 0.0,
         seed: int = 0,
     ) -> None:
         self.algo, self.obs_dim, self.H, self.nz, self.act_dim = algo, int(obs_dim), int(H), int(nz), int(act_dim)
         self.hl, self.ll, self.decoder, self.residual, self.flat = hl, ll, decoder, residual, flat
+        # skill_critic's LL during the HL warm-up: the frozen Stage 1 decoder itself, so the warm-up acts
+        # exactly as SPiRL does (the widened LL policy equals the decoder only up to float rounding: its
+        # extra zero input columns change the order of the sums). Constant, rebuilt from Stage 1 by
+        # Agent.build, so it is not part of the state dicts.
+        self.warmup_decoder = warmup_decoder
+        if (algo == "skill_critic") != (warmup_decoder is not None):
+            raise ValueError(f"Agent for {algo!r}: warmup_decoder is for skill_critic only, and it needs one")
         self.residual_weight = float(residual_weight)
         self.ll_finetune = algo not in ("skill_critic", "reskill")  # warm-up first for these two
         self._one_hot = torch.eye(self.H).split(1)  # one_hot(k) as (1, H) rows, made once (batch-1 acting)
@@ -247,7 +255,7 @@ class Agent:
         if have != expected:
             raise ValueError(f"Agent for {algo!r} needs networks {expected}, got {have}")
         self._ll_modules = {n: getattr(self, n) for n in ("ll", "decoder", "residual", "flat") if getattr(self, n) is not None}
-        for net in (hl, *self._ll_modules.values()):
+        for net in (hl, warmup_decoder, *self._ll_modules.values()):
             if net is not None:
                 use_inplace_activations(net)  # these are this Agent's own copies
 
@@ -282,6 +290,7 @@ class Agent:
         kw: dict[str, Any] = {}
         if cfg.algo == "skill_critic":
             kw["ll"] = LLPolicy.from_decoder(skill_model.decoder, sk.H, cfg.log_sigma_a, all_obs)
+            kw["warmup_decoder"] = copy.deepcopy(skill_model.decoder).requires_grad_(False)
         else:
             kw["decoder"] = copy.deepcopy(skill_model.decoder).requires_grad_(False)
         if cfg.algo == "reskill":
@@ -316,10 +325,11 @@ class Agent:
             raise ValueError(f"time index k = {k} outside [0, {self.H})")
         zt = _row_tensor(z, self.nz, "skill z")
         oh = self._one_hot[int(k)]
-        if self.ll is not None:  # skill_critic; during the warm-up: the mean (= decoder mean)
+        if self.ll is not None and self.ll_finetune:  # skill_critic after the warm-up
             mean, log_std = self.ll(o, zt, oh)
-            u = mean if deterministic or not self.ll_finetune else sample_gaussian(mean, log_std, self.ll_gen)
-            a = torch.tanh(u)
+            a = torch.tanh(mean if deterministic else sample_gaussian(mean, log_std, self.ll_gen))
+        elif self.ll is not None:  # skill_critic during the HL warm-up: the decoder mean, as SPiRL
+            a = torch.tanh(self.warmup_decoder(o, zt, oh))
         else:  # spirl, reskill: the decoder mean (+ residual)
             a = torch.tanh(self.decoder(o, zt, oh))
             if self.residual is not None and self.ll_finetune:
