@@ -43,6 +43,7 @@ from benchmarks.experiments import DEFAULT_RUNS_ROOT, DONE_NAME, fmt_time, read_
 
 PIPELINE_GRAPH = "ros-graph"
 LABELS = {"skill_critic": "Skill-Critic", "spirl": "SPiRL", "reskill": "ReSkill", "sac": "SAC", "bc_sac": "BC+SAC"}
+WARMUP_ALGOS = ("skill_critic", "reskill")  # LL frozen at the decoder mean for hl_warmup_steps (= SPiRL)
 TRAJECTORY_VARIANTS = ("spirl", "skill_critic")  # paper Fig. 4: SPiRL (right angles) vs Skill-Critic (diagonal)
 
 
@@ -60,6 +61,7 @@ class RunData:
     columns: dict = field(default_factory=dict)  # metric -> (steps, values) float arrays, NaN rows dropped
     done: dict | None = None
     command: list | None = None
+    warmup_steps: int | None = None  # end of the HL warm-up (skill_critic, reskill), None for the others
 
     def series(self, key: str) -> tuple[np.ndarray, np.ndarray]:
         return self.columns.get(key, (np.zeros(0), np.zeros(0)))
@@ -125,15 +127,17 @@ def load_run(run_dir: Path, pipeline: str | None = None) -> RunData | None:
         info = read_json(info_path)
         task, variant, algo, seed = info["task"], info["variant"], info["algo"], int(info["seed"])
         pipe, command = info.get("pipeline", "in-process"), info.get("command")
+        warmup = info.get("overrides", {}).get("hl_warmup_steps")
     else:  # e.g. the trainer node: its checkpoint holds the resolved config
         cfg = run_config(run_dir)
         if cfg is None:
             return None
         task, algo, seed = cfg["task"], cfg["algo"], int(cfg["seed"])
-        variant, pipe, command = algo, PIPELINE_GRAPH, None
+        variant, pipe, command, warmup = algo, PIPELINE_GRAPH, None, cfg.get("hl_warmup_steps")
     done = read_json(run_dir / DONE_NAME) if (run_dir / DONE_NAME).is_file() else None
+    warmup = int(warmup) if warmup is not None and algo in WARMUP_ALGOS else None
     return RunData(run_dir, task, variant, algo, seed, pipeline or pipe, read_metrics(run_dir / "metrics.csv"),
-                   done, command)
+                   done, command, warmup)
 
 
 def run_config(run_dir: Path) -> dict | None:
@@ -191,8 +195,13 @@ def plot_curves(groups: dict, task: str, path: Path, title: str) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from matplotlib.ticker import FuncFormatter
+
+    warmups = sorted({r.warmup_steps for (t, _, _), runs in groups.items() if t == task for r in runs
+                      if r.warmup_steps})
     fig, axes = plt.subplots(1, len(CURVE_PANELS), figsize=(5.2 * len(CURVE_PANELS), 3.8))
     for ax, (key, name) in zip(axes, CURVE_PANELS):
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k" if x else "0"))
         drawn = 0
         for (t, variant, pipe), runs in groups.items():
             if t != task:
@@ -204,6 +213,8 @@ def plot_curves(groups: dict, task: str, path: Path, title: str) -> Path:
             drawn += 1
             (line,) = ax.plot(steps, mean, "-o", ms=3, lw=1.5, label=f"{label(variant, pipe)} (n={len(runs)})")
             ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+        for i, w in enumerate(warmups if drawn else ()):  # the joint phase of Skill-Critic / ReSkill starts here
+            ax.axvline(w, color="0.5", ls="--", lw=1, label="end of HL warm-up" if i == 0 else None)
         ax.set_xlabel("env steps")
         ax.set_ylabel(name)
         ax.grid(alpha=0.3)
