@@ -264,10 +264,51 @@ def final_policy_trajectory(run_dir: Path) -> tuple[np.ndarray, float]:
             return np.asarray(xy), ret
 
 
+GOAL_RADIUS = 1.0  # m, the maze tasks' (sim_bridge.maze.env default)
+DIAGONAL_WINDOW = 10  # env steps (0.1 s at the mazes' 0.01 s step) per displacement
+DIAGONAL_MIN_DISTANCE = 0.05  # m per window (0.5 m/s): slower windows (stops, turns) have no heading
+
+
+def diagonal_share(xy: np.ndarray, window: int = DIAGONAL_WINDOW, min_distance: float = DIAGONAL_MIN_DISTANCE) -> float:
+    """Share of the distance travelled on a diagonal heading (paper Fig. 4: Skill-Critic's diagonal segments).
+
+    Over every window of ``window`` steps, the displacement's angle to its nearest axis (0-45 degrees) is
+    taken; a window is diagonal when that angle is above 22.5 degrees (nearer a diagonal than an axis).
+    Returns the diagonal windows' distance over the distance of all windows that move at least
+    ``min_distance``; NaN if none does. Right-angle motion (the demonstrations' planner) gives ~0.
+    """
+    xy = np.asarray(xy, np.float64)
+    if len(xy) <= window:
+        return math.nan
+    d = xy[window:] - xy[:-window]
+    dist = np.linalg.norm(d, axis=1)
+    moving = dist >= min_distance
+    if not moving.any():
+        return math.nan
+    ang = np.degrees(np.arctan2(np.abs(d[:, 1]), np.abs(d[:, 0])))  # 0..90
+    diagonal = moving & (np.minimum(ang, 90.0 - ang) > 22.5)
+    return float(dist[diagonal].sum() / dist[moving].sum())
+
+
+def demo_diagonal_share(dataset_path: Path, episodes: int = 200) -> float:
+    """``diagonal_share`` over the first ``episodes`` demonstrations of a Stage 1 dataset (distance-weighted)."""
+    from sim_bridge.dataset import load_dataset
+
+    ds = load_dataset(dataset_path)
+    shares, lengths = [], []
+    for start, n in list(zip(ds.episode_starts, ds.episode_lengths))[:episodes]:
+        xy = ds.observations[start:start + n, :2]
+        share = diagonal_share(xy)
+        if math.isfinite(share):
+            shares.append(share)
+            lengths.append(float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()))
+    return float(np.average(shares, weights=lengths)) if shares else math.nan
+
+
 def plot_trajectories(groups: dict, task: str, variants: Sequence[str], out_dir: Path,
                       rollouts: list | None = None) -> list[Path]:
     """One PNG per seed with the final policies of ``variants``; appends (task, label, seed, return,
-    closest distance to the goal centre) to ``rollouts``."""
+    closest distance to the goal centre, diagonal share) to ``rollouts``."""
     from sim_bridge.maze.layout import builtin_layout, builtin_layout_names
     from sim_bridge.maze.plot import plot_layout
 
@@ -285,11 +326,14 @@ def plot_trajectories(groups: dict, task: str, variants: Sequence[str], out_dir:
         trajs, labels = [], []
         for name, r in sorted(items, key=lambda x: variants.index(x[1].variant) if x[1].variant in variants else 0):
             xy, ret = final_policy_trajectory(r.dir)
-            closest = float(np.min(np.linalg.norm(xy - layout.cell_to_xy(layout.goal)[None, :2], axis=1)))
+            to_goal = np.linalg.norm(xy - layout.cell_to_xy(layout.goal)[None, :2], axis=1)
+            closest = float(np.min(to_goal))
+            arrived = np.nonzero(to_goal <= GOAL_RADIUS)[0]
+            diag = diagonal_share(xy[: arrived[0] + 1] if len(arrived) else xy)  # the way there, not the stay
             trajs.append(xy)
-            labels.append(f"{name}, return {ret:.0f}, closest {closest:.1f} m to goal")
+            labels.append(f"{name}, return {ret:.0f}, closest {closest:.1f} m to goal, diagonal {100 * diag:.0f} %")
             if rollouts is not None:
-                rollouts.append((task, name, seed, ret, closest))
+                rollouts.append((task, name, seed, ret, closest, diag))
         paths.append(plot_layout(layout, trajs, labels, out_dir / f"trajectories_{task}_s{seed}.png",
                                  title=f"{task}: final deterministic policies, seed {seed}"))
     return paths
@@ -342,7 +386,7 @@ def machine() -> str:
 
 
 def results_markdown(groups: dict, experiment: str, budget: str, budget_def: dict | None, figures: list[Path],
-                     md_dir: Path, rollouts: Sequence[tuple] = ()) -> str:
+                     md_dir: Path, rollouts: Sequence[tuple] = (), demo_share: float = math.nan) -> str:
     cols = ["task", "variant", "pipeline", "seeds", "env steps", "final eval return", "final eval success",
             "eval time to goal", "train return (last 5 ep.)", "steps to first success", "wall-clock per run"]
     lines = [f"Machine: {machine()}.", ""]
@@ -359,9 +403,14 @@ def results_markdown(groups: dict, experiment: str, budget: str, budget_def: dic
               "reached the goal; ± = std over seeds.", ""]
     if rollouts:
         lines += ["Final policies, one deterministic rollout from the evaluation start (trajectory plots): "
-                  "return and the closest Euclidean distance to the goal centre (m; the goal radius is 1 m).", "",
-                  "| task | variant | seed | return | closest to goal (m) |", "|---|---|---|---|---|"]
-        lines += [f"| {t} | {v} | {s} | {r:.0f} | {c:.1f} |" for t, v, s, r, c in rollouts] + [""]
+                  "return, the closest Euclidean distance to the goal centre (m; the goal radius is 1 m) and the "
+                  "diagonal share: the fraction of the distance travelled on a heading nearer a diagonal than an "
+                  f"axis, until the goal is first reached (over {DIAGONAL_WINDOW}-step windows; "
+                  "`report.diagonal_share`)"
+                  + (f"; the demonstrations score {100 * demo_share:.0f} %." if math.isfinite(demo_share) else "."),
+                  "", "| task | variant | seed | return | closest to goal (m) | diagonal share |",
+                  "|---|---|---|---|---|---|"]
+        lines += [f"| {t} | {v} | {s} | {r:.0f} | {c:.1f} | {100 * d:.0f} % |" for t, v, s, r, c, d in rollouts] + [""]
     if figures:
         lines += ["Figures:", ""] + [f"- `{os.path.relpath(p, md_dir)}`" for p in figures] + [""]
     commands = [r.command for runs in groups.values() for r in runs if r.command]
@@ -427,7 +476,14 @@ def main(argv: list[str] | None = None) -> int:
         for t in tasks:
             figures += plot_trajectories(groups, t, variants, out, rollouts)
     md_path = Path(args.benchmarks_md)
-    body = results_markdown(groups, name, args.budget, budget_def, figures, md_path.parent, rollouts)
+    demo_share = math.nan
+    if rollouts:  # the right-angle baseline: the Stage 1 demonstrations these runs were pretrained from
+        datasets = {Path(str(tok).split("=", 1)[1]) for r in runs for tok in (r.command or [])
+                    if str(tok).startswith("dataset=")}  # run_info.json's command: --set dataset=...
+        datasets = {d if d.is_absolute() else ROOT / d for d in datasets}
+        if len(datasets) == 1 and next(iter(datasets)).is_file():
+            demo_share = demo_diagonal_share(next(iter(datasets)))
+    body = results_markdown(groups, name, args.budget, budget_def, figures, md_path.parent, rollouts, demo_share)
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.md").write_text(body + "\n")
     if not args.no_md:

@@ -11,6 +11,7 @@ import shutil
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -149,8 +150,10 @@ def test_report_writes_curves_trajectories_and_table(tiny):
     assert "intro kept" in text
     rows = [line for line in text.splitlines() if line.startswith("| diagonal_maze") and line.count("|") == 12]
     assert len(rows) == 3  # the results table: one row per (variant, pipeline)
-    rollouts = [line for line in text.splitlines() if line.startswith("| diagonal_maze") and line.count("|") == 6]
+    rollouts = [line for line in text.splitlines() if line.startswith("| diagonal_maze") and line.count("|") == 7]
     assert len(rollouts) == 3  # one final-policy rollout per run drawn on the trajectory plot
+    assert all(line.rstrip().endswith("% |") for line in rollouts)  # with its diagonal share
+    assert "the demonstrations score" in text  # and the demonstrations' share as the right-angle baseline
     assert any("| SAC | in-process |" in r for r in rows)
     assert any("| Skill-Critic | in-process |" in r for r in rows)
     assert any("| Skill-Critic | ros-graph |" in r for r in rows)
@@ -172,3 +175,23 @@ def test_a_failing_run_is_reported_and_the_others_still_count(tiny):
     assert "gamma" in (bad / "train.log").read_text()  # the train CLI names the bad parameter
     for d in tiny["runs"].values():
         assert (d / "done.json").is_file()
+
+
+def test_diagonal_share_separates_right_angles_from_diagonal_motion():
+    t = np.linspace(0.0, 1.0, 101)[:, None]
+    diagonal = np.hstack([t, t]) * 5.0  # 45 degrees: every window is diagonal
+    assert report.diagonal_share(diagonal) == pytest.approx(1.0)
+    # a right-angle staircase of 1 m steps at the same speed: only the windows across a corner can be diagonal
+    legs = []
+    for i in range(5):
+        legs += [np.hstack([i + t, np.full_like(t, i)]), np.hstack([np.full_like(t, i + 1), i + t])]
+    stairs = np.vstack(legs)
+    assert report.diagonal_share(stairs) < 0.15
+    # 20 degrees off an axis is nearer the axis; 30 degrees off it (15 off the diagonal) is diagonal
+    a = np.radians(20.0)
+    assert report.diagonal_share(np.hstack([np.cos(a) * t, np.sin(a) * t]) * 5) == 0.0
+    a = np.radians(30.0)
+    assert report.diagonal_share(np.hstack([np.cos(a) * t, np.sin(a) * t]) * 5) == pytest.approx(1.0)
+    # standing still or too short: no heading at all
+    assert np.isnan(report.diagonal_share(np.zeros((50, 2))))
+    assert np.isnan(report.diagonal_share(diagonal[:5]))
