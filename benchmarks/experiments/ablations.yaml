@@ -22,3 +22,9 @@ variants:
   - {name: log_sigma_a_m5, task: diagonal_maze, algo: skill_critic, set: {log_sigma_a: -5.0}}
   # LL divergence target delta_a: reference 80 (= skill_critic) vs a tighter 20 (paper: larger -> more reward).
   - {name: delta_a_20, task: diagonal_maze, algo: skill_critic, set: {delta_a: 20.0}}
+  # The same three LL ablations on Curvy Tunnel, the task on which Skill-Critic reaches the goal at the
+  # pilot and medium budgets (on diagonal_maze no variant does, so there they cannot differ; BENCHMARKS.md).
+  - {name: ll_prior_uniform, task: curvy_tunnel, algo: skill_critic, set: {ll_prior: uniform}}
+  - {name: log_sigma_a_m1, task: curvy_tunnel, algo: skill_critic, set: {log_sigma_a: -1.0}}
+  - {name: log_sigma_a_m5, task: curvy_tunnel, algo: skill_critic, set: {log_sigma_a: -5.0}}
+  - {name: delta_a_20, task: curvy_tunnel, algo: skill_critic, set: {delta_a: 20.0}}
