@@ -63,11 +63,14 @@ def _run(cmd, cwd, timeout=300, env=None):
 def prefixes(tmp_path_factory) -> dict[str, Path]:
     """{'pip': prefix, 'colcon': prefix} of the two installations."""
     base = tmp_path_factory.mktemp("ament")
-    # 1. plain pip install (non-editable, no dependencies: they are in the venv)
+    own_scripts = [Path(sys.executable).parent / exe for exe in EXES]
+    installed_here = [p for p in own_scripts if p.exists()]  # this environment's own install (make install)
+    # 1. plain pip install (non-editable, no dependencies: they are in the venv). --ignore-installed:
+    #    without it pip first UNINSTALLS the package from this environment, then installs into --prefix
     pip_src = _copy_sources(base / "pip_src")
     pip_prefix = base / "pip_prefix"
     _run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", "--no-compile",
-          "--prefix", str(pip_prefix), str(pip_src)], cwd=base)
+          "--ignore-installed", "--prefix", str(pip_prefix), str(pip_src)], cwd=base)
     # 2. colcon build (requirements-test.txt pins colcon-common-extensions)
     colcon = Path(sys.executable).parent / "colcon"
     assert colcon.exists(), f"{colcon} missing: pip install -r requirements-test.txt"
@@ -76,6 +79,8 @@ def prefixes(tmp_path_factory) -> dict[str, Path]:
     _run([str(colcon), "--log-base", str(ws / "log"), "build", "--base-paths", str(ws / "src"),
           "--build-base", str(ws / "build"), "--install-base", str(ws / "install"),
           "--packages-select", PACKAGE], cwd=ws)
+    gone = [p.name for p in installed_here if not p.exists()]
+    assert not gone, f"installing elsewhere removed this environment's own executables: {gone}"
     return {"pip": pip_prefix, "colcon": ws / "install" / PACKAGE}
 
 
