@@ -43,6 +43,10 @@ from benchmarks.experiments import DEFAULT_RUNS_ROOT, DONE_NAME, fmt_time, read_
 
 PIPELINE_GRAPH = "ros-graph"
 LABELS = {"skill_critic": "Skill-Critic", "spirl": "SPiRL", "reskill": "ReSkill", "sac": "SAC", "bc_sac": "BC+SAC"}
+# one colour per variant in every figure (the trajectory plots draw SPiRL orange and Skill-Critic green)
+COLOURS = {"spirl": "tab:orange", "skill_critic": "tab:green", "reskill": "tab:blue", "sac": "tab:red",
+           "bc_sac": "tab:purple"}
+SPARE_COLOURS = ("tab:brown", "tab:pink", "tab:gray", "tab:olive", "tab:cyan", "black")
 WARMUP_ALGOS = ("skill_critic", "reskill")  # LL frozen at the decoder mean for hl_warmup_steps (= SPiRL)
 TRAJECTORY_VARIANTS = ("spirl", "skill_critic")  # paper Fig. 4: SPiRL (right angles) vs Skill-Critic (diagonal)
 
@@ -199,6 +203,8 @@ def plot_curves(groups: dict, task: str, path: Path, title: str) -> Path:
 
     warmups = sorted({r.warmup_steps for (t, _, _), runs in groups.items() if t == task for r in runs
                       if r.warmup_steps})
+    spare = iter(SPARE_COLOURS * 4)
+    colour = {v: COLOURS.get(v) or next(spare) for v in sorted({v for (t, v, _) in groups if t == task})}
     fig, axes = plt.subplots(1, len(CURVE_PANELS), figsize=(5.2 * len(CURVE_PANELS), 3.8))
     for ax, (key, name) in zip(axes, CURVE_PANELS):
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k" if x else "0"))
@@ -207,12 +213,13 @@ def plot_curves(groups: dict, task: str, path: Path, title: str) -> Path:
             if t != task:
                 continue
             steps, mean, lo, hi = seed_band(runs, key)
+            style = "-o" if pipe == "in-process" else "--s"  # e.g. the ros-graph twin of a row, dashed
             if not len(steps):
-                ax.plot([], [], label=f"{label(variant, pipe)} (never)")
+                ax.plot([], [], style, color=colour[variant], label=f"{label(variant, pipe)} (never)")
                 continue
             drawn += 1
-            (line,) = ax.plot(steps, mean, "-o", ms=3, lw=1.5, label=f"{label(variant, pipe)} (n={len(runs)})")
-            ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+            ax.plot(steps, mean, style, color=colour[variant], ms=3, lw=1.5, label=f"{label(variant, pipe)} (n={len(runs)})")
+            ax.fill_between(steps, lo, hi, color=colour[variant], alpha=0.2, lw=0)
         for i, w in enumerate(warmups if drawn else ()):  # the joint phase of Skill-Critic / ReSkill starts here
             ax.axvline(w, color="0.5", ls="--", lw=1, label="end of HL warm-up" if i == 0 else None)
         ax.set_xlabel("env steps")
