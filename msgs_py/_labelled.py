@@ -5,7 +5,7 @@ Why JointState: it is the common_interfaces type that carries a header and paral
 atomic tick (no pairing of messages). Layout of every such message::
 
     header.stamp     simulated time of the tick (tick * dt), or wall time for metrics
-    header.frame_id  layout tag, e.g. "skill_critic_ros.state/1" (kind and version; not a TF frame)
+    header.frame_id  layout tag, e.g. "skill_critic_ros.state/2" (kind and version; not a TF frame)
     name[]           fixed header labels first (e.g. tick, episode), then the payload labels
     position[]       one float64 per label
     velocity[], effort[]  empty

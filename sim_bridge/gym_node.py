@@ -92,6 +92,7 @@ class Tick:
     reward: float = 0.0
     terminated: bool = False
     truncated: bool = False
+    action_tick: int = -1  # tick whose action was applied in the step into this state; -1: the safe action
 
     @property
     def done(self) -> bool:
@@ -176,16 +177,16 @@ class LockstepServer:
                 return self._reset_env(self._episode_seeds(self._episode + 1))
             return self._reset_env(self._initial_seed if cur is None else None)  # None: the stream continues
         if self._action is not None:
-            action = self._action
+            action, action_tick = self._action, cur.tick
             self.counts["actions_applied"] += 1
         elif now - self._published_at >= self.action_timeout:
-            action = self.safe_action
+            action, action_tick = self.safe_action, -1
             self.counts["action_timeouts"] += 1
         else:
             return None
         obs, reward, terminated, truncated, _info = self.env.step(action)
         return Tick(cur.tick + 1, cur.episode, cur.step + 1, self._episode_seed, np.asarray(obs, np.float32),
-                    float(reward), bool(terminated), bool(truncated) and not terminated)
+                    float(reward), bool(terminated), bool(truncated) and not terminated, action_tick)
 
     def advance(self, now: float) -> list[Tick]:
         out: list[Tick] = []
@@ -328,7 +329,7 @@ class GymBridge(ParamNode):
             if self._clock_pub is not None:
                 self._clock_pub.publish(clock_msg.encode(stamp))
             self._state_pub.publish(state_msg.encode(t.tick, t.episode, t.step, t.obs, self._labels, t.reward,
-                                                     t.terminated, t.truncated, t.seed, stamp))
+                                                     t.terminated, t.truncated, t.seed, stamp, t.action_tick))
         n = self.server.counts["action_timeouts"]
         if n != self._timeouts_logged:
             self._timeouts_logged = n

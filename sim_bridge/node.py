@@ -212,7 +212,7 @@ class SimBridge(ParamNode):
                 self._clock_pub.publish(clock_msg.encode(stamp))
             self._state_pub.publish(state_msg.encode(
                 r.tick, r.episode, r.step, r.obs, self._obs_labels, r.reward, r.terminated, r.truncated,
-                r.seed, stamp))
+                r.seed, stamp, r.action_tick))
 
     def counters(self) -> dict[str, float]:
         """Every counter of the node as ``sim/...`` metrics."""

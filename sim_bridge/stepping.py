@@ -32,6 +32,7 @@ class TickRecord:
     reward: float
     terminated: bool
     truncated: bool
+    action_tick: int = -1  # tick whose action was applied in the step into this state; -1: the safe action
 
     @property
     def done(self) -> bool:
@@ -61,14 +62,15 @@ class EpisodeRunner:
                                   0.0, False, False)
         return self.current
 
-    def step(self, action: np.ndarray) -> TickRecord:
+    def step(self, action: np.ndarray, action_tick: int = -1) -> TickRecord:
+        """One env step with ``action``, the action of tick ``action_tick`` (-1: the safe action)."""
         cur = self.current
         if cur is None or cur.done:
             raise RuntimeError("EpisodeRunner.step() needs a current, non-terminal state")
         obs, reward, terminated, truncated, _info = self.env.step(action)
         self.current = TickRecord(cur.tick + 1, cur.episode, cur.step + 1, self._seed,
                                   np.asarray(obs, np.float32), float(reward), bool(terminated),
-                                  bool(truncated))
+                                  bool(truncated), int(action_tick))
         return self.current
 
 
@@ -185,13 +187,14 @@ class Lockstep(_Schedule):
             if rec is None:
                 if self._action is not None:
                     action, self._action = self._action, None
+                    action_tick = self.runner.current.tick  # the awaited state's own action
                     self.counts["actions_applied"] += 1
                 elif now - self._published_at >= self.action_timeout:
-                    action = self.runner.safe_action
+                    action, action_tick = self.runner.safe_action, -1
                     self.counts["action_timeouts"] += 1
                 else:
                     break
-                rec = self.runner.step(action)
+                rec = self.runner.step(action, action_tick)
             self._action = None
             self._published_at = now
             out.append(rec)
@@ -234,4 +237,4 @@ class FreeRun(_Schedule):
             self._held, self._held_tick = self.runner.safe_action, -1
             return [rec]
         self.counts["actions_applied" if self._held_tick >= 0 else "safe_actions"] += 1
-        return [self.runner.step(self._held)]
+        return [self.runner.step(self._held, self._held_tick)]  # the held action may answer an older tick

@@ -97,9 +97,13 @@ class Peer:
         self.pub["env_spec"].publish(env_spec_msg.encode(spec, dt))
 
     def send_state(self, spec, tick: int, episode: int, step: int, obs, reward=0.0, terminated=False,
-                   truncated=False, seed=None) -> None:
+                   truncated=False, seed=None, action_tick: int | None = None) -> None:
+        """A state as a lockstep sim sends it; ``action_tick`` defaults to "the previous tick's action was
+        applied" (-1 at step 0)."""
+        if action_tick is None:
+            action_tick = tick - 1 if step > 0 else -1
         self.pub["state"].publish(state_msg.encode(tick, episode, step, obs, spec.obs_labels, reward, terminated,
-                                                   truncated, seed, tick * 10_000_000))
+                                                   truncated, seed, tick * 10_000_000, action_tick))
 
     def latest(self, label: str, default: float = -1.0) -> float:
         return next((m[label] for m in reversed(self.metrics) if label in m), default)

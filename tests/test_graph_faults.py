@@ -185,7 +185,7 @@ def test_malformed_non_finite_and_stale_messages_on_every_input_are_counted(tmp_
         good = state_msg.encode(s.tick, s.episode, s.step, s.obs, spec.obs_labels)
         wrong_tag = state_msg.encode(s.tick, s.episode, s.step, s.obs, spec.obs_labels)
         wrong_tag.header.frame_id = "skill_critic_ros.state/0"
-        for m in (wrong_tag, _bad_joint_state(good, 7 + 3, math.nan), _bad_joint_state(good, 4, math.inf),
+        for m in (wrong_tag, _bad_joint_state(good, len(state_msg.HEADER) + 3, math.nan), _bad_joint_state(good, 4, math.inf),
                   state_msg.encode(5, 0, 5, s.obs, spec.obs_labels)):  # ..., a stale state (tick 5)
             peer.pub["state"].publish(m)
         act = action_msg.encode(s.tick, s.episode, [0.1, 0.2])

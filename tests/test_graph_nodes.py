@@ -37,8 +37,10 @@ MAX_STEPS = 12
 
 # ------------------------------------------------------------------------------------ ROS-free parts ---
 class S:  # minimal stand-ins for the decoded messages (the joiner only reads these fields)
-    def __init__(self, tick, episode, step, done=False):
+    def __init__(self, tick, episode, step, done=False, action_tick=None):
         self.tick, self.episode, self.step, self.done = tick, episode, step, done
+        # default: the lockstep case, the previous tick's own action drove the step into this state
+        self.action_tick = (tick - 1 if step > 0 else -1) if action_tick is None else action_tick
 
 
 class A:
@@ -84,6 +86,25 @@ def test_joiner_drops_a_transition_with_a_missing_or_foreign_piece_never_mis_joi
     (e,) = j.pop(2.0)
     assert (e.prev.tick, e.action, e.missing) == (3, None, "action")  # never joined across episodes
     assert j.counts["missing_action"] == 2
+
+
+def test_joiner_drops_a_step_the_simulation_did_not_drive_with_that_ticks_action():
+    """state.action_tick names the action the sim applied: the safe action after a timeout (-1) or an older
+    held one (free-running). The policy's action for that tick did not make the step: never joined."""
+    j = TickJoiner(H=2, hierarchical=True, join_timeout=10.0)
+    for p in (S(0, 0, 0), Z(0, 0), A(0, 0), S(1, 0, 1), A(1, 0), S(2, 0, 2, action_tick=-1),
+              Z(2, 0), A(2, 0), S(3, 0, 3, action_tick=1), S(4, 0, 4)):
+        (j.add_state if isinstance(p, S) else j.add_action if isinstance(p, A) else j.add_skill)(p)
+    ev = j.pop(0.0)  # at once: nothing to wait for, the state says which action was applied
+    assert [type(e) for e in ev] == [Start, Step, Step, Step] and j.waiting == (3, 0.0)
+    assert [(e.prev.tick, e.missing) for e in ev[1:]] == [(0, None), (1, "applied"), (2, "applied")]
+    assert ev[2].action is None and ev[3].action is None
+    assert j.counts["action_not_applied"] == 2 and j.counts["missing_action"] == 0
+    j.add_action(A(3, 0))  # the step into tick 4 was driven by tick 3's own action: joined
+    (e,) = j.pop(0.0)
+    assert (e.prev.tick, e.action.tick, e.missing) == (3, 3, None)
+    assert j.counts["unmatched_action"] == 0 and j.counts["unmatched_skill"] == 0  # nothing left dangling
+    assert j.add_action(A(2, 0)) == J_STALE  # a late action for a decided step
 
 
 def test_joiner_never_waits_for_a_piece_a_later_one_of_its_kind_has_overtaken():

@@ -156,6 +156,7 @@ def test_lockstep_protocol_every_tick_accounted_for(driver, tmp_path):
             assert (s.episode, s.step, s.reward, s.done) == (prev.episode + 1, 0, 0.0, False)
         else:
             assert (s.episode, s.step) == (prev.episode, prev.step + 1)
+        assert s.action_tick == (prev.tick if s.step > 0 else -1)  # made with the answered tick's action
         assert s.truncated == (s.step == max_steps) and not s.terminated
         assert s.stamp_ns == s.tick * DT_NS
     assert states[0].seed == 5 and states[reset_at + 1].seed == 9 and states[max_steps + 1].seed is None
@@ -196,6 +197,7 @@ def test_timeout_applies_the_safe_action(driver, tmp_path):
     obs, _ = env.reset(seed=1)
     for s in d.states[:6]:
         assert np.array_equal(s.obs, obs)
+        assert s.action_tick == -1  # the state says no policy action made the step into it
         obs = env.step(np.zeros(1, np.float32))[0]  # served 0 = the middle of Pendulum's box = 0 torque
     assert "applied the safe action" in child.log
 

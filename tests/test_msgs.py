@@ -27,7 +27,7 @@ def wire(msg):
 
 def a_state(**kw):
     args = dict(tick=12, episode=3, step=4, obs=np.array([0.5, -1.25, 3.0], np.float32), obs_labels=LABELS,
-                reward=1.0, terminated=False, truncated=True, seed=42, stamp_ns=120_000_000)
+                reward=1.0, terminated=False, truncated=True, seed=42, stamp_ns=120_000_000, action_tick=11)
     args.update(kw)
     return state.encode(**args)
 
@@ -40,8 +40,9 @@ def set_pos(msg, i, value):
 # ------------------------------------------------------------------------------------------ round trips ---
 @pytest.mark.parametrize("tick", [0, 1, 2**24 + 1, 2**40 + 3, MAX_EXACT_INT - 1, MAX_EXACT_INT])
 def test_state_round_trip_keeps_exact_integers(tick):
-    s = state.decode(wire(a_state(tick=tick, episode=tick, step=tick, seed=tick, truncated=False)), LABELS)
-    assert (s.tick, s.episode, s.step, s.seed) == (tick, tick, tick, tick)
+    s = state.decode(wire(a_state(tick=tick, episode=tick, step=tick, seed=tick, truncated=False,
+                                  action_tick=tick - 1 if tick else -1)), LABELS)
+    assert (s.tick, s.episode, s.step, s.seed, s.action_tick) == (tick, tick, tick, tick, tick - 1 if tick else -1)
 
 
 def test_state_round_trip_all_fields():
@@ -50,14 +51,19 @@ def test_state_round_trip_all_fields():
     assert s.obs.dtype == np.float32 and np.array_equal(s.obs, obs)  # float32 -> float64 -> float32 is exact
     assert (s.tick, s.episode, s.step, s.seed, s.reward) == (12, 3, 4, None, -0.75)
     assert s.terminated and not s.truncated and s.done
-    assert s.obs_labels == LABELS and s.stamp_ns == 120_000_000
+    assert s.obs_labels == LABELS and s.stamp_ns == 120_000_000 and s.action_tick == 11
+    # the safe action (or step 0): -1; an older held action (free-running): an earlier tick
+    assert state.decode(wire(a_state(action_tick=-1))).action_tick == -1
+    assert state.decode(wire(a_state(action_tick=9))).action_tick == 9
+    assert state.decode(wire(a_state(step=0, truncated=False, action_tick=-1))).action_tick == -1
 
 
 def test_state_is_readable_in_echo():
     msg = a_state()
-    assert msg.header.frame_id == "skill_critic_ros.state/1"
-    assert list(msg.name) == ["tick", "episode", "step", "seed", "reward", "terminated", "truncated", *LABELS]
-    assert list(msg.position)[:7] == [12.0, 3.0, 4.0, 42.0, 1.0, 0.0, 1.0]
+    assert msg.header.frame_id == "skill_critic_ros.state/2"
+    assert list(msg.name) == ["tick", "episode", "step", "seed", "reward", "terminated", "truncated", "action_tick",
+                              *LABELS]
+    assert list(msg.position)[:8] == [12.0, 3.0, 4.0, 42.0, 1.0, 0.0, 1.0, 11.0]
 
 
 def test_action_round_trip():
@@ -125,7 +131,9 @@ def test_topic_names_are_relative_except_clock():
 
 # ------------------------------------------------------------------------------------- encoder guards ---
 @pytest.mark.parametrize("kw", [dict(tick=-1), dict(tick=MAX_EXACT_INT + 1), dict(tick=1.0), dict(episode=True),
-                                dict(obs=np.array([0, np.nan, 0])), dict(obs=np.zeros(2)), dict(reward=np.inf)])
+                                dict(obs=np.array([0, np.nan, 0])), dict(obs=np.zeros(2)), dict(reward=np.inf),
+                                dict(action_tick=12), dict(action_tick=-2), dict(action_tick=True),
+                                dict(step=0, truncated=False, action_tick=3)])
 def test_state_encoder_refuses_what_the_wire_cannot_carry(kw):
     with pytest.raises(ValueError):
         a_state(**kw)
@@ -148,11 +156,16 @@ STATE_CASES = {
     "inf reward": (lambda m: set_pos(m, 4, math.inf), r"state\.reward"),
     "flag not 0/1": (lambda m: set_pos(m, 5, 0.5), r"state\.terminated"),
     "truncated 2": (lambda m: set_pos(m, 6, 2.0), r"state\.truncated"),
-    "NaN observation": (lambda m: set_pos(m, 8, math.nan), r"state\.position\[8\] \(pos_y\)"),
-    "inf observation": (lambda m: set_pos(m, 9, -math.inf), r"state\.position\[9\] \(vel_x\)"),
-    "observation beyond float32": (lambda m: set_pos(m, 7, 1e39), r"state\.position\[7\] \(pos_x\)"),
+    "NaN observation": (lambda m: set_pos(m, 9, math.nan), r"state\.position\[9\] \(pos_y\)"),
+    "inf observation": (lambda m: set_pos(m, 10, -math.inf), r"state\.position\[10\] \(vel_x\)"),
+    "observation beyond float32": (lambda m: set_pos(m, 8, 1e39), r"state\.position\[8\] \(pos_x\)"),
     "terminal at step 0": (lambda m: set_pos(m, 2, 0.0), r"state\.step"),
-    "duplicate obs label": (lambda m: m.name.__setitem__(8, "pos_x") or m, r"state\.name\[8\].*duplicate"),
+    "duplicate obs label": (lambda m: m.name.__setitem__(9, "pos_x") or m, r"state\.name\[9\].*duplicate"),
+    "action_tick not earlier": (lambda m: set_pos(m, 7, 12.0), r"state\.action_tick = 12: must name an earlier"),
+    "action_tick below -1": (lambda m: set_pos(m, 7, -2.0), r"state\.action_tick"),
+    "fractional action_tick": (lambda m: set_pos(m, 7, 10.5), r"state\.action_tick"),
+    "action into step 0": (lambda m: set_pos(set_pos(set_pos(m, 2, 0.0), 6, 0.0), 7, 5.0),
+                           r"state\.action_tick = 5 at step 0"),
 }
 
 
@@ -166,7 +179,7 @@ def test_state_malformed_raises_decode_error_naming_the_field(case):
 
 def test_state_observation_layout_checked_against_expected_labels():
     msg = a_state()
-    with pytest.raises(DecodeError, match=r"state\.name\[9\]: expected 'vel_y', got 'vel_x'"):
+    with pytest.raises(DecodeError, match=r"state\.name\[10\]: expected 'vel_y', got 'vel_x'"):
         state.decode(msg, ("pos_x", "pos_y", "vel_y"))
     with pytest.raises(DecodeError, match=r"state\.name: expected 4 payload values"):
         state.decode(msg, LABELS + ("extra",))

@@ -145,6 +145,8 @@ def test_lockstep_every_tick_accounted_for(driver, tmp_path):
             assert (s.episode, s.step, s.reward, s.done) == (prev.episode + 1, 0, 0.0, False)
         else:
             assert (s.episode, s.step) == (prev.episode, prev.step + 1)
+        # every step was made with the answered tick's own action (-1 only at step 0)
+        assert s.action_tick == (prev.tick if s.step > 0 else -1)
         assert s.truncated == (s.step == max_steps) and not s.terminated
         assert s.stamp_ns == s.tick * DT_NS
     assert sum(s.truncated for s in states) >= 5
@@ -186,6 +188,7 @@ def test_lockstep_timeout_applies_zeros(driver, tmp_path):
     obs, _ = env.reset(seed=1)
     for s in d.states[:6]:
         assert np.array_equal(s.obs, obs)
+        assert s.action_tick == -1  # the state says no policy action made the step into it
         obs = env.step(np.zeros(2, np.float32))[0]
     assert "applied the safe action" in child.log
 

@@ -23,6 +23,7 @@ def test_lockstep_waits_for_start_then_for_each_action():
     assert ls.offer_action(0, 0, A) == APPLIED
     (s1,) = ls.advance(0.6)
     assert (s1.tick, s1.step, s1.obs[0], s1.reward) == (1, 1, 3.5, 3.5)
+    assert (s0.action_tick, s1.action_tick) == (-1, 0)  # the step into s1 was made with tick 0's action
     assert ls.counts["actions_applied"] == 1 and ls.counts["action_timeouts"] == 0
 
 
@@ -45,6 +46,7 @@ def test_lockstep_timeout_applies_safe_action():
     assert ls.timed_out(10.25) and not ls.timed_out(10.1)
     (s1,) = ls.advance(10.25)
     assert s1.tick == 1 and s1.obs[0] == 3.0 and s1.obs[1] == 0.0  # zeros applied
+    assert s1.action_tick == -1  # ... and the state says so: no policy action made this step
     assert ls.counts["action_timeouts"] == 1
     assert ls.offer_action(0, 0, A) == STALE  # the late action is dropped
 
@@ -110,11 +112,14 @@ def test_free_run_holds_latest_action():
     (s0,) = fr.tick()
     (s1,) = fr.tick()
     assert s1.obs[0] == 0.0 and fr.counts["safe_actions"] == 1  # zeros until an action arrives
+    assert s1.action_tick == -1
     assert fr.offer_action(1, 0, A) == APPLIED
     assert fr.offer_action(0, 0, np.array([-1.0], np.float32)) == STALE  # older than the held one
     assert fr.offer_action(5, 0, A) == MISMATCHED
-    xs = [fr.tick()[0].obs[0] for _ in range(3)]
-    assert xs == [0.5, 1.0, 1.5] and fr.counts["actions_applied"] == 3
+    recs = [fr.tick()[0] for _ in range(3)]
+    assert [r.obs[0] for r in recs] == [0.5, 1.0, 1.5] and fr.counts["actions_applied"] == 3
+    # the held action answers tick 1: only the step 1 -> 2 was made with its own tick's action
+    assert [(r.tick, r.action_tick) for r in recs] == [(2, 1), (3, 1), (4, 1)]
 
 
 @pytest.mark.parametrize("bad", [0.0, -1.0])

@@ -8,8 +8,10 @@ state, strictly in tick order:
 
 - :class:`Start`: the first state seen, or the first one after lost states (no transition into it);
 - :class:`Step`: an env step prev -> state. ``missing`` names the piece that never came ('action' or
-  'skill'): such a step is reported (the env step happened) but carries no transition -- a piece is
-  never joined with another tick's or episode's piece;
+  'skill'), or is 'applied' when the simulation did not apply prev's own action (``state.action_tick``
+  names another tick: its safe action after a timeout, or an older action a free-running simulation
+  still held). Such a step is reported (the env step happened) but carries no transition -- a piece is
+  never joined with another tick's or episode's piece, nor with a step it did not drive;
 - :class:`NewEpisode`: ``state`` is step 0 of a new episode; ``abandoned`` if prev was not terminal (an
   external reset), so the skill in progress must be discarded.
 
@@ -49,7 +51,7 @@ class Step:
     k: int                # time index the LL acted on at prev (prev.step mod H)
     action: Any | None    # None when missing
     skill: Any | None     # None when missing or for flat algorithms
-    missing: str | None   # 'action', 'skill' or None (complete)
+    missing: str | None   # 'action', 'skill', 'applied' (prev's action was not the one applied) or None
 
 
 @dataclass(frozen=True)
@@ -83,7 +85,7 @@ class TickJoiner:
         self._waiting: tuple[int, float] | None = None  # (head tick, time it started waiting)
         self.counts: Counter[str] = Counter({k: 0 for k in (
             "missing_action", "missing_skill", "lost_states", "inconsistent_states", "unmatched_action",
-            "unmatched_skill")})
+            "unmatched_skill", "action_not_applied")})
 
     # ---------------------------------------------------------------------------------- input ---
     def _ahead(self, tick: int) -> bool:
@@ -161,6 +163,12 @@ class TickJoiner:
             self.counts["inconsistent_states"] += 1
             return Start(nxt)
         k = cur.step % self.H
+        if nxt.action_tick != cur.tick:  # the step was driven by the safe action or an older held one
+            self.counts["action_not_applied"] += 1
+            self._actions.pop(cur.tick, None)  # prev's own action, if it came: it did not make this step
+            if self.hierarchical and (sk := self._skills.get(cur.tick - k)) is not None and sk.episode == cur.episode:
+                self._used_skills.add(sk.tick)
+            return Step(cur, nxt, k, None, None, "applied")
         action = self._actions.get(cur.tick)
         if action is not None and action.episode != cur.episode:
             action = None  # answers another episode's state with the same tick: never joined
