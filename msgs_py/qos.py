@@ -11,6 +11,11 @@
 - METRICS: RELIABLE, KEEP_LAST 100, VOLATILE: monitoring data, a small burst buffer, no replay.
 - CLOCK: BEST_EFFORT, KEEP_LAST 1, VOLATILE, as rclcpp::ClockQoS and rclpy's TimeSource subscription; only
   the newest time matters and the lockstep protocol never relies on /clock (ticks travel in the messages).
+- OBSERVER: a *subscriber-side* profile for readers outside the lockstep that must see every tick (the
+  bring-up's episode monitor): LOCKSTEP's reliability and durability (so it matches every publisher of
+  the contract) with a reader queue of OBSERVER_DEPTH. The DDS threads file samples into it as they
+  arrive, so a reader whose Python callbacks fall seconds behind the simulation loses nothing; with depth
+  16 it lost states whenever it lagged 16 ticks.
 """
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -22,6 +27,9 @@ LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPoli
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 METRICS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=100,
                      durability=DurabilityPolicy.VOLATILE)
+OBSERVER_DEPTH = 10_000  # ~10 s of a lockstep simulation at 1000 ticks/s; < 1 MB of maze states
+OBSERVER = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                      depth=OBSERVER_DEPTH, durability=DurabilityPolicy.VOLATILE)
 CLOCK = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=1,
                    durability=DurabilityPolicy.VOLATILE)
 

@@ -240,7 +240,8 @@ class EpisodeMonitor:
         self.last_tick: int | None = None
         self.handled = 0
         self.lost = 0  # states that never arrived (gaps in 'tick'); an episode with a gap is not counted
-        self.node.create_subscription(JointState, topics.STATE, self._on_state, qos.STATE)
+        # outside the lockstep: a deep reader queue, so states are not lost while this process lags behind
+        self.node.create_subscription(JointState, topics.STATE, self._on_state, qos.OBSERVER)
 
     def _on_state(self, msg) -> None:
         from msgs_py import DecodeError

@@ -135,6 +135,17 @@ def test_train_until_the_trainer_finishes_then_infer_from_its_checkpoint(tmp_pat
         assert z["episode_0"].shape == (101, 20) and z["episode_1"].shape == (101, 20)  # step 0 .. 100
         assert z["returns"].shape == (2,)
     assert "weights_version=" in (run_dir / "infer_logs" / "ll_policy.log").read_text()
+    assert "(sim episode 0)" in log and "(sim episode 1)" in log and "never arrived" not in log
+
+    # full-length episodes: the simulation runs ahead of the monitor in this process (it is outside the
+    # lockstep); its deep reader queue (qos.OBSERVER) keeps every state, so the first episodes count
+    infer = Child(bringup_cmd("infer", "--checkpoint", str(run_dir / "checkpoint.pt"), "--episodes", "2",
+                              "-p", f"skill_checkpoint:={tiny_skills}", "--log-dir", str(tmp_path / "long_logs")),
+                  tmp_path / "infer_long.log")
+    assert infer.wait(timeout=180) == 0, infer.log[-5000:]
+    log = infer.log
+    assert "2000 steps" in log and "never arrived" not in log, log[-3000:]
+    assert "episode 1/2 (sim episode 0)" in log and "episode 2/2 (sim episode 1)" in log
 
 
 def test_a_node_that_crashes_stops_the_graph_with_a_failure(tmp_path, tiny_skills, capsys):
