@@ -163,20 +163,20 @@ class TickJoiner:
             self.counts["inconsistent_states"] += 1
             return Start(nxt)
         k = cur.step % self.H
-        if nxt.action_tick != cur.tick:  # the step was driven by the safe action or an older held one
-            self.counts["action_not_applied"] += 1
-            self._actions.pop(cur.tick, None)  # prev's own action, if it came: it did not make this step
-            if self.hierarchical and (sk := self._skills.get(cur.tick - k)) is not None and sk.episode == cur.episode:
-                self._used_skills.add(sk.tick)
-            return Step(cur, nxt, k, None, None, "applied")
-        action = self._actions.get(cur.tick)
-        if action is not None and action.episode != cur.episode:
-            action = None  # answers another episode's state with the same tick: never joined
         skill = None
         if self.hierarchical:
             skill = self._skills.get(cur.tick - k)
             if skill is not None and skill.episode != cur.episode:
                 skill = None
+        if nxt.action_tick != cur.tick:  # the step was driven by the safe action or an older held one
+            self.counts["action_not_applied"] += 1
+            self._actions.pop(cur.tick, None)  # prev's own action, if it came: it did not make this step
+            if skill is not None:
+                self._used_skills.add(skill.tick)  # the LL acted on it at prev all the same
+            return Step(cur, nxt, k, None, None, "applied")
+        action = self._actions.get(cur.tick)
+        if action is not None and action.episode != cur.episode:
+            action = None  # answers another episode's state with the same tick: never joined
         missing = "action" if action is None else ("skill" if self.hierarchical and skill is None else None)
         if missing is not None:
             pieces, tick = (self._actions, cur.tick) if missing == "action" else (self._skills, cur.tick - k)
