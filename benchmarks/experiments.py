@@ -9,7 +9,8 @@ An experiment (``benchmarks/experiments/<name>.yaml``) is a list of variants (ta
 overrides) x seeds; a budget (``budgets.yaml``) fixes the Stage 1 data/epochs and the Stage 2 schedule.
 Every variant of every experiment at one budget fine-tunes from ONE Stage 1 checkpoint, made once
 (``<root>/stage1/<budget>/``: ``demos.h5`` by ``python -m sim_bridge.demos``, ``pretrain/skills.pt`` by
-``python -m skill_critic_ros.pretrain_main``) and reused.
+``python -m skill_critic_ros.pretrain_main``) and reused. A budget with ``stage1: <other budget>``
+uses that budget's Stage 1 instead of making its own (a longer Stage 2 on the same skills).
 
 Each Stage 2 run is a subprocess of the train CLI (``python -m skill_critic_ros.train_main``, the
 in-process runner), so a crash of one run does not stop the others; ``--workers`` of them run at once
@@ -84,6 +85,11 @@ class Budget:
     collect_demos: dict
     pretrain: dict
     trainer: dict
+    stage1_name: str = ""  # the budget whose Stage 1 this one uses (``stage1: <budget>``); "" = its own
+
+    @property
+    def stage1_of(self) -> str:
+        return self.stage1_name or self.name
 
     @property
     def total_steps(self) -> int:
@@ -102,14 +108,25 @@ class Experiment:
         if name not in self.budgets:
             raise DefinitionError(f"{self.path}: no budget {name!r} (have {sorted(self.budgets)})")
         b = self.budgets[name] or {}
-        unknown = set(b) - {"collect_demos", "pretrain", "trainer"}
+        unknown = set(b) - {"collect_demos", "pretrain", "trainer", "stage1"}
         if unknown:
             raise DefinitionError(f"{self.path}: budget {name!r} has unknown sections {sorted(unknown)}")
         trainer = dict(b.get("trainer") or {})
         if "total_steps" not in trainer:
             raise DefinitionError(f"{self.path}: budget {name!r} must set trainer.total_steps")
         _check_harness_keys(trainer, f"{self.path}: budget {name!r}")
-        return Budget(name, dict(b.get("collect_demos") or {}), dict(b.get("pretrain") or {}), trainer)
+        ref = b.get("stage1")
+        if ref is None:
+            return Budget(name, dict(b.get("collect_demos") or {}), dict(b.get("pretrain") or {}), trainer)
+        # ``stage1: <other budget>``: the same demonstrations and skills as that budget (one Stage 1 on disk)
+        if "collect_demos" in b or "pretrain" in b:
+            raise DefinitionError(f"{self.path}: budget {name!r} sets stage1: {ref!r}, so it cannot set "
+                                  "collect_demos or pretrain too")
+        if ref == name or ref not in self.budgets or "stage1" in (self.budgets[ref] or {}):
+            raise DefinitionError(f"{self.path}: budget {name!r}: stage1 must name another budget with its own "
+                                  f"Stage 1 (have {sorted(k for k in self.budgets if k != name)}), not {ref!r}")
+        other = self.budget(ref)
+        return Budget(name, other.collect_demos, other.pretrain, trainer, ref)
 
 
 def _check_harness_keys(overrides: dict, where: str) -> None:
@@ -194,7 +211,7 @@ class Stage1:
 
     @property
     def dir(self) -> Path:
-        return self.root / "stage1" / self.budget.name
+        return self.root / "stage1" / self.budget.stage1_of
 
     @property
     def demos(self) -> Path:
@@ -221,14 +238,14 @@ class Stage1:
     def ensure(self, write: Callable[[str], None]) -> bool:
         """Make the Stage 1 products unless they exist; False if a command failed (see stage1.log)."""
         if self.is_done():
-            write(f"[stage1 {self.budget.name}] reusing {self.skills} (made {read_json(self.done_path)['finished']})")
+            write(f"[stage1 {self.budget.stage1_of}] reusing {self.skills} (made {read_json(self.done_path)['finished']})")
             return True
         self.dir.mkdir(parents=True, exist_ok=True)
         log = self.dir / "stage1.log"
         t0 = time.time()
         steps = []
         for cmd in self.commands():
-            write(f"[stage1 {self.budget.name}] {' '.join(cmd[1:4])} ... (log {log})")
+            write(f"[stage1 {self.budget.stage1_of}] {' '.join(cmd[1:4])} ... (log {log})")
             t = time.time()
             with open(log, "a") as f:
                 f.write(f"\n$ {' '.join(cmd)}\n")
@@ -236,13 +253,13 @@ class Stage1:
                 rc = subprocess.call(cmd, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT, env=child_env())
             steps.append({"command": cmd, "seconds": round(time.time() - t, 1), "rc": rc})
             if rc != 0:
-                write(f"[stage1 {self.budget.name}] FAILED (exit {rc}); see {log}")
+                write(f"[stage1 {self.budget.stage1_of}] FAILED (exit {rc}); see {log}")
                 return False
         atomic_write_json(self.done_path, {"format": DONE_FORMAT, "finished": now_iso(),
                                            "seconds": round(time.time() - t0, 1), "steps": steps,
                                            "budget": {"collect_demos": self.budget.collect_demos,
                                                       "pretrain": self.budget.pretrain}})
-        write(f"[stage1 {self.budget.name}] done in {time.time() - t0:.0f} s: {self.skills}")
+        write(f"[stage1 {self.budget.stage1_of}] done in {time.time() - t0:.0f} s: {self.skills}")
         return True
 
 
@@ -588,7 +605,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"experiments: {e}", file=sys.stderr)
         return 2
     if args.cmd == "status":
-        print(f"stage 1 ({budget.name}): {'done' if stage1.is_done() else 'not made'} -> {stage1.skills}")
+        print(f"stage 1 ({budget.stage1_of}): {'done' if stage1.is_done() else 'not made'} -> {stage1.skills}")
         print(status_table(runs))
         return 0
     if args.cmd == "commands":

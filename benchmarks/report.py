@@ -15,7 +15,12 @@ Reads every run directory of ``<root>/<experiment>/<budget>/`` (``metrics.csv``,
   (its checkpoint) from the evaluation start, over the maze layout (sim_bridge.maze.plot.plot_layout);
 - ``results.md``: the table (final eval return, success, time to goal, env steps to the first success,
   wall-clock, pipeline), with the budget, seeds, commands and machine; also written into BENCHMARKS.md
-  between the markers of this experiment and budget (``--benchmarks-md``; ``--no-md`` to skip).
+  between the markers of this experiment and budget (``--benchmarks-md``; ``--no-md`` to skip);
+- ``runs/<task>/<variant>[_<pipeline>]_s<seed>/``: the archive of every run in the report, small enough for
+  git (``metrics.csv``, ``run_info.json``, ``done.json``, ``final_rollout.npz``: the final policy's
+  trajectory and return). ``runs/`` (checkpoints, replay buffers) is not in git and is lost with the
+  machine; the next report reads the archive for every run it no longer finds there, so the table and the
+  figures of runs made on other machines or in other sessions can be regenerated (``--no-archive`` to skip).
 """
 from __future__ import annotations
 
@@ -158,6 +163,79 @@ def find_runs(exp_dir: Path) -> list[RunData]:
         if r is not None:
             runs.append(r)
     return runs
+
+
+# ----------------------------------------------------------------------------------------------------
+# Archive: what a report needs of a run, kept in git (runs/ is not)
+# ----------------------------------------------------------------------------------------------------
+ARCHIVE_DIR = "runs"
+ROLLOUT_NAME = "final_rollout.npz"
+STAGE1_NAME = "stage1.json"
+
+
+def run_key(r: RunData) -> tuple[str, str, str, int]:
+    return (r.task, r.variant, r.pipeline, r.seed)
+
+
+def archive_path(archive: Path, r: RunData) -> Path:
+    pipe = "" if r.pipeline == "in-process" else "_" + r.pipeline.replace("-", "_")
+    return archive / r.task / f"{r.variant}{pipe}_s{r.seed}"
+
+
+def merge_runs(live: Sequence[RunData], archived: Sequence[RunData]) -> list[RunData]:
+    """One run per (task, variant, pipeline, seed): the one with more env steps, a live one on a tie."""
+    best: dict[tuple, RunData] = {}
+    for r in [*archived, *live]:  # live last: wins ties
+        k = run_key(r)
+        if k not in best or r.last_step() >= best[k].last_step():
+            best[k] = r
+    return list(best.values())
+
+
+def write_archive(r: RunData, dest: Path, rollout: tuple[np.ndarray, float] | None) -> None:
+    """Copy a run's metrics and markers (and its final rollout) to ``dest``; each file written atomically."""
+    from benchmarks.experiments import atomic_write_json
+
+    if Path(r.dir).resolve() == dest.resolve():
+        return
+    dest.mkdir(parents=True, exist_ok=True)
+    tmp = dest / "metrics.csv.tmp"
+    tmp.write_bytes((Path(r.dir) / "metrics.csv").read_bytes())
+    os.replace(tmp, dest / "metrics.csv")
+    info_path = Path(r.dir) / "run_info.json"
+    info = read_json(info_path) if info_path.is_file() else {
+        "task": r.task, "variant": r.variant, "algo": r.algo, "seed": r.seed,
+        "overrides": {} if r.warmup_steps is None else {"hl_warmup_steps": r.warmup_steps}}
+    info["pipeline"] = r.pipeline
+    atomic_write_json(dest / "run_info.json", info)
+    if r.done is not None:
+        atomic_write_json(dest / DONE_NAME, r.done)
+    elif (dest / DONE_NAME).is_file():
+        (dest / DONE_NAME).unlink()
+    if rollout is not None:
+        tmp = dest / (ROLLOUT_NAME + ".tmp.npz")
+        np.savez_compressed(tmp, xy=rollout[0], ret=np.float64(rollout[1]), env_steps=np.int64(r.last_step()))
+        os.replace(tmp, dest / ROLLOUT_NAME)
+    elif (dest / ROLLOUT_NAME).is_file() and archived_rollout(dest, r.last_step()) is None:
+        (dest / ROLLOUT_NAME).unlink()  # the rollout of an earlier state of the run
+
+
+def archived_rollout(run_dir: Path, env_steps: int) -> tuple[np.ndarray, float] | None:
+    """(xy, return) from ``final_rollout.npz`` if it was rolled out at ``env_steps`` (the run's last step)."""
+    path = Path(run_dir) / ROLLOUT_NAME
+    if not path.is_file():
+        return None
+    with np.load(path) as f:
+        if int(f["env_steps"]) != env_steps:
+            return None
+        return np.asarray(f["xy"]), float(f["ret"])
+
+
+def run_rollout(r: RunData) -> tuple[np.ndarray, float] | None:
+    """The final policy's deterministic rollout: from the checkpoint, else from the archive, else None."""
+    if (Path(r.dir) / "checkpoint.pt").is_file():
+        return final_policy_trajectory(r.dir)
+    return archived_rollout(r.dir, r.last_step())
 
 
 def group(runs: Sequence[RunData]) -> dict[tuple[str, str, str], list[RunData]]:
@@ -313,9 +391,10 @@ def demo_diagonal_share(dataset_path: Path, episodes: int = 200) -> float:
 
 
 def plot_trajectories(groups: dict, task: str, variants: Sequence[str], out_dir: Path,
-                      rollouts: list | None = None) -> list[Path]:
+                      rollouts: list | None = None, trajectories: dict | None = None) -> list[Path]:
     """One PNG per seed with the final policies of ``variants``; appends (task, label, seed, return,
-    closest distance to the goal centre, diagonal share) to ``rollouts``."""
+    closest distance to the goal centre, diagonal share) to ``rollouts`` and stores each run's
+    (xy, return) in ``trajectories`` under its ``run_key``."""
     from sim_bridge.maze.layout import builtin_layout, builtin_layout_names
     from sim_bridge.maze.plot import plot_layout
 
@@ -326,13 +405,15 @@ def plot_trajectories(groups: dict, task: str, variants: Sequence[str], out_dir:
     for (t, variant, pipe), runs in groups.items():
         if t == task and variant in variants:
             for r in runs:
-                if (r.dir / "checkpoint.pt").is_file():
+                if (r.dir / "checkpoint.pt").is_file() or archived_rollout(r.dir, r.last_step()) is not None:
                     by_seed[r.seed].append((label(variant, pipe), r))
     paths = []
     for seed, items in sorted(by_seed.items()):
         trajs, labels = [], []
         for name, r in sorted(items, key=lambda x: variants.index(x[1].variant) if x[1].variant in variants else 0):
-            xy, ret = final_policy_trajectory(r.dir)
+            xy, ret = run_rollout(r)
+            if trajectories is not None:
+                trajectories[run_key(r)] = (xy, ret)
             to_goal = np.linalg.norm(xy - layout.cell_to_xy(layout.goal)[None, :2], axis=1)
             closest = float(np.min(to_goal))
             arrived = np.nonzero(to_goal <= GOAL_RADIUS)[0]
@@ -458,6 +539,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-trajectories", action="store_true")
     ap.add_argument("--benchmarks-md", default=str(ROOT / "BENCHMARKS.md"))
     ap.add_argument("--no-md", action="store_true", help="do not touch BENCHMARKS.md")
+    ap.add_argument("--no-archive", action="store_true",
+                    help=f"neither read nor write the run archive (<out>/{ARCHIVE_DIR}/)")
     args = ap.parse_args(argv)
 
     from benchmarks.experiments import DefinitionError, load_experiment
@@ -468,28 +551,47 @@ def main(argv: list[str] | None = None) -> int:
     except DefinitionError:
         name, budget_def = Path(args.experiment).stem, None
     exp_dir = Path(args.root).resolve() / name / args.budget
-    runs = find_runs(exp_dir) + [r for d in args.extra_run if (r := load_run(Path(d), args.extra_pipeline))]
-    if not runs:
-        print(f"report: no runs with metrics.csv under {exp_dir}", file=sys.stderr)
-        return 2
     out = Path(args.out) if args.out else ROOT / "benchmarks" / "results" / f"{name}-{args.budget}"
+    archive = out / ARCHIVE_DIR
+    live = find_runs(exp_dir) + [r for d in args.extra_run if (r := load_run(Path(d), args.extra_pipeline))]
+    archived = [] if args.no_archive else [r for d in sorted(archive.glob("*/*/")) if (r := load_run(d))]
+    runs = merge_runs(live, archived)
+    if not runs:
+        print(f"report: no runs with metrics.csv under {exp_dir}" + ("" if args.no_archive else f" or {archive}"),
+              file=sys.stderr)
+        return 2
+    n_live = sum(any(r is x for x in live) for r in runs)
+    print(f"report: {len(runs)} runs, {n_live} from {exp_dir}, {len(runs) - n_live} from the archive {archive}")
     groups = group(runs)
     tasks = sorted({t for t, _, _ in groups})
     figures = [plot_curves(groups, t, out / f"curves_{t}.png", f"{name} ({args.budget})") for t in tasks]
     rollouts: list = []
+    trajectories: dict = {}
     if not args.no_trajectories:
         variants = args.trajectory_variants or (
             list(TRAJECTORY_VARIANTS) if name == "main" else sorted({v for _, v, _ in groups}))
         for t in tasks:
-            figures += plot_trajectories(groups, t, variants, out, rollouts)
+            figures += plot_trajectories(groups, t, variants, out, rollouts, trajectories)
     md_path = Path(args.benchmarks_md)
     demo_share = math.nan
+    stage1_path = out / STAGE1_NAME
     if rollouts:  # the right-angle baseline: the Stage 1 demonstrations these runs were pretrained from
         datasets = {Path(str(tok).split("=", 1)[1]) for r in runs for tok in (r.command or [])
                     if str(tok).startswith("dataset=")}  # run_info.json's command: --set dataset=...
         datasets = {d if d.is_absolute() else ROOT / d for d in datasets}
         if len(datasets) == 1 and next(iter(datasets)).is_file():
             demo_share = demo_diagonal_share(next(iter(datasets)))
+            if not args.no_archive:
+                from benchmarks.experiments import atomic_write_json
+
+                out.mkdir(parents=True, exist_ok=True)
+                atomic_write_json(stage1_path, {"dataset": os.path.relpath(next(iter(datasets)), ROOT),
+                                                "demo_diagonal_share": demo_share})
+        elif not args.no_archive and stage1_path.is_file():  # the dataset is gone with runs/: its number is kept
+            demo_share = float(read_json(stage1_path)["demo_diagonal_share"])
+    if not args.no_archive:
+        for r in runs:
+            write_archive(r, archive_path(archive, r), trajectories.get(run_key(r)))
     body = results_markdown(groups, name, args.budget, budget_def, figures, md_path.parent, rollouts, demo_share)
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.md").write_text(body + "\n")

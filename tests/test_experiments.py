@@ -129,6 +129,23 @@ def test_definitions_are_checked(tmp_path):
     main = experiments.load_experiment("main")
     assert {(v.task, v.algo) for v in main.variants} == {
         (t, a) for t in ("diagonal_maze", "curvy_tunnel") for a in experiments.ALGOS}
+    # a budget that reuses another's Stage 1: the same products on disk, its own Stage 2 schedule
+    medium, long = main.budget("medium"), main.budget("long")
+    assert (long.stage1_of, long.collect_demos, long.pretrain) == ("medium", medium.collect_demos, medium.pretrain)
+    assert long.total_steps > medium.total_steps
+    s_medium, _ = experiments.plan_runs(main, medium, tmp_path)
+    s_long, runs = experiments.plan_runs(main, long, tmp_path)
+    assert s_long.skills == s_medium.skills and s_long.demos == s_medium.demos
+    assert all(f"skill_checkpoint={s_medium.skills}" in r.command() for r in runs)
+    assert all(r.dir.parts[-3] == "long" for r in runs)  # its runs live under their own budget
+    for budgets, match in (({"a": {"stage1": "a", "trainer": {"total_steps": 1}}}, "another budget"),
+                           ({"a": {"stage1": "nope", "trainer": {"total_steps": 1}}}, "another budget"),
+                           ({"b": {"trainer": {"total_steps": 1}},
+                             "a": {"stage1": "b", "pretrain": {"epochs": 1}, "trainer": {"total_steps": 1}}},
+                            "cannot set")):
+        f.write_text(yaml.safe_dump(dict(TINY, budgets=budgets)))
+        with pytest.raises(experiments.DefinitionError, match=match):
+            experiments.load_experiment(str(f)).budget("a")
 
 
 def test_report_writes_curves_trajectories_and_table(tiny):
@@ -161,6 +178,65 @@ def test_report_writes_curves_trajectories_and_table(tiny):
     # re-running replaces the section instead of appending a second one
     assert report.main(args) == 0
     assert md.read_text().count("<!-- report:tiny:tiny begin -->") == 1
+
+
+def test_report_regenerates_from_its_archive_when_the_runs_are_gone(tiny, tmp_path):
+    # runs/ (checkpoints, datasets) is not in git: a later session or another machine has only the
+    # archive the report keeps in its output folder, and must get the same table and figures from it
+    live = tmp_path / "runs"
+    shutil.copytree(tiny["root"], live)
+    graph = tmp_path / "graph_run"  # a trainer-node run: no harness files, its config in the checkpoint
+    shutil.copytree(tiny["runs"]["skill_critic"], graph)
+    for name in ("run_info.json", "done.json", "attempts.jsonl", "train.log"):
+        (graph / name).unlink()
+    out, md = tmp_path / "report", tmp_path / "BENCHMARKS.md"
+    common = ["--experiment", str(tiny["exp"]), "--budget", "tiny", "--out", str(out), "--benchmarks-md", str(md)]
+    assert report.main([*common, "--root", str(live), "--extra-run", str(graph)]) == 0
+    first = (out / "results.md").read_text()
+    archive = out / "runs" / "diagonal_maze"
+    assert sorted(p.name for p in archive.iterdir()) == ["sac_s0", "skill_critic_ros_graph_s0", "skill_critic_s0"]
+    assert all((d / "final_rollout.npz").is_file() for d in archive.iterdir())  # every run is drawn here
+    assert "the demonstrations score" in first
+    # the machine is gone: no runs, no checkpoints, no Stage 1 dataset
+    shutil.rmtree(live)
+    shutil.rmtree(graph)
+    dataset = tiny["root"] / "stage1" / "tiny" / "demos.h5"  # the path the runs' commands name
+    hidden = dataset.with_name("demos.h5.hidden")
+    dataset.rename(hidden)
+    try:
+        assert report.main([*common, "--root", str(live)]) == 0
+    finally:
+        hidden.rename(dataset)
+    assert (out / "results.md").read_text() == first
+    assert (out / "trajectories_diagonal_maze_s0.png").read_bytes()[:4] == b"\x89PNG"
+    # --no-archive reads only runs/: nothing there now
+    assert report.main([*common, "--root", str(live), "--no-archive"]) == 2
+
+
+def test_archive_prefers_the_longer_run_and_drops_a_stale_rollout(tiny, tmp_path):
+    out, md = tmp_path / "report", tmp_path / "BENCHMARKS.md"
+    common = ["--experiment", str(tiny["exp"]), "--budget", "tiny", "--out", str(out), "--benchmarks-md", str(md)]
+    assert report.main([*common, "--root", str(tiny["root"])]) == 0
+    archived = out / "runs" / "diagonal_maze" / "skill_critic_s0"
+    full = report.load_run(archived)
+    assert full.last_step() == 300 and full.done is not None
+    # a restarted run in a new runs/ that has only got to step 100: the archived 300-step run stays in the table
+    short = tmp_path / "short"
+    run = short / "tiny" / "tiny" / "diagonal_maze" / "skill_critic_s0"
+    run.mkdir(parents=True)
+    rows = (tiny["runs"]["skill_critic"] / "metrics.csv").read_text().splitlines()
+    kept = [rows[0]] + [r for r in rows[1:] if float(r.split(",")[0]) <= 100]
+    assert 1 < len(kept) < len(rows)
+    (run / "metrics.csv").write_text("\n".join(kept) + "\n")
+    shutil.copy(tiny["runs"]["skill_critic"] / "run_info.json", run / "run_info.json")
+    merged = report.merge_runs(report.find_runs(short / "tiny" / "tiny"), [full])
+    assert len(merged) == 1 and merged[0].dir == archived
+    # the archived rollout belongs to step 300; a run archived at another step does not reuse it
+    assert report.archived_rollout(archived, 300) is not None
+    assert report.archived_rollout(archived, 100) is None
+    report.write_archive(report.load_run(run), archived, None)
+    assert not (archived / "final_rollout.npz").exists() and report.load_run(archived).last_step() == 100
+    assert not (archived / "done.json").exists()  # the unfinished run has no done marker
 
 
 def test_a_failing_run_is_reported_and_the_others_still_count(tiny):

@@ -35,6 +35,20 @@ medium:
     checkpoint_interval: 20000
     log_interval: 2000
     progress_interval_s: 60.0
+long:
+  # 20 % of the paper, on medium's Stage 1: 400k steps, 200k of them warm-up (the 1:1 split). Made for
+  # the Diagonal Maze question of the medium budget (BENCHMARKS.md): does the HL find the route to the
+  # goal when it has twice the warm-up? Runs ~15 min (SPiRL) to ~20 min (Skill-Critic) on one core.
+  stage1: medium
+  trainer:
+    total_steps: 400000
+    hl_warmup_steps: 200000
+    learning_starts: 5000
+    eval_interval: 20000
+    eval_episodes: 4
+    checkpoint_interval: 20000
+    log_interval: 2000
+    progress_interval_s: 60.0
 full:
   # The paper's schedule: 1M HL warm-up + 1M joint steps, 85k demonstrations.
   collect_demos: {num_trajectories: 85000, seed: 0, workers: 2}
