@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import json
 import math
 import os
@@ -349,7 +350,17 @@ def final_policy_trajectory(run_dir: Path) -> tuple[np.ndarray, float]:
             return np.asarray(xy), ret
 
 
-GOAL_RADIUS = 1.0  # m, the maze tasks' (sim_bridge.maze.env default)
+@functools.lru_cache(maxsize=None)
+def goal_radius(task: str) -> float:
+    """The task's goal radius (m), as its environment defines it (the trainer cannot change it)."""
+    from sim_bridge.registry import make_env
+
+    env = make_env(task)
+    try:
+        return float(env.goal_radius)
+    finally:
+        env.close()
+
 DIAGONAL_WINDOW = 10  # env steps (0.1 s at the mazes' 0.01 s step) per displacement
 DIAGONAL_MIN_DISTANCE = 0.05  # m per window (0.5 m/s): slower windows (stops, turns) have no heading
 
@@ -416,14 +427,15 @@ def plot_trajectories(groups: dict, task: str, variants: Sequence[str], out_dir:
                 trajectories[run_key(r)] = (xy, ret)
             to_goal = np.linalg.norm(xy - layout.cell_to_xy(layout.goal)[None, :2], axis=1)
             closest = float(np.min(to_goal))
-            arrived = np.nonzero(to_goal <= GOAL_RADIUS)[0]
+            arrived = np.nonzero(to_goal <= goal_radius(task))[0]
             diag = diagonal_share(xy[: arrived[0] + 1] if len(arrived) else xy)  # the way there, not the stay
             trajs.append(xy)
             labels.append(f"{name}, return {ret:.0f}, closest {closest:.1f} m to goal, diagonal {100 * diag:.0f} %")
             if rollouts is not None:
                 rollouts.append((task, name, seed, ret, closest, diag))
         paths.append(plot_layout(layout, trajs, labels, out_dir / f"trajectories_{task}_s{seed}.png",
-                                 title=f"{task}: final deterministic policies, seed {seed}"))
+                                 title=f"{task}: final deterministic policies, seed {seed}",
+                                 goal_radius=goal_radius(task)))
     return paths
 
 
@@ -491,7 +503,8 @@ def results_markdown(groups: dict, experiment: str, budget: str, budget_def: dic
               "reached the goal; ± = std over seeds.", ""]
     if rollouts:
         lines += ["Final policies, one deterministic rollout from the evaluation start (trajectory plots): "
-                  "return, the closest Euclidean distance to the goal centre (m; the goal radius is 1 m) and the "
+                  "return, the closest Euclidean distance to the goal centre (m; the goal radius is "
+                  + "/".join(sorted({f"{goal_radius(t):g}" for t, *_ in rollouts})) + " m) and the "
                   "diagonal share: the fraction of the distance travelled on a heading nearer a diagonal than an "
                   f"axis, until the goal is first reached (over {DIAGONAL_WINDOW}-step windows; "
                   "`report.diagonal_share`)"
