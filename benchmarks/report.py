@@ -361,6 +361,7 @@ def goal_radius(task: str) -> float:
     finally:
         env.close()
 
+
 DIAGONAL_WINDOW = 10  # env steps (0.1 s at the mazes' 0.01 s step) per displacement
 DIAGONAL_MIN_DISTANCE = 0.05  # m per window (0.5 m/s): slower windows (stops, turns) have no heading
 
