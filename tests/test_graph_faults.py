@@ -384,8 +384,11 @@ def _check_restarted_run(g: Graph, out: dict, total: int, gated: bool) -> None:
 
 
 def test_trainer_restart_non_gated_resumes_while_the_policies_keep_acting(tmp_path, skills, peer):
-    def non_gated(plan) -> None:  # the simulation free-runs at 200 ticks/s; the policies act with what they hold
-        plan.node("sim_bridge").params.update(step_gate=False, mode="free_run", free_run_rate=200.0)
+    # The simulation free-runs at 100 ticks/s; the policies act with what they hold. The run (1500 ticks)
+    # lasts 15 s, so the kill (after the first checkpoint, ~4 s in) comes before the trainer finishes
+    # even when a loaded machine delays this process by seconds (at 200 ticks/s it once came too late).
+    def non_gated(plan) -> None:
+        plan.node("sim_bridge").params.update(step_gate=False, mode="free_run", free_run_rate=100.0)
         for n in ("skill_selector", "ll_policy"):
             plan.node(n).params["mode"] = "free_run"
 
@@ -393,7 +396,7 @@ def test_trainer_restart_non_gated_resumes_while_the_policies_keep_acting(tmp_pa
     g = Graph(tmp_path, skills, f"total_steps:={total}", "checkpoint_interval:=300", "resume:=true", tweak=non_gated)
     peer.listen("action")
     g.start()
-    try:  # the policies keep acting while the trainer is dead: 200 new actions (1 s of simulation)
+    try:  # the policies keep acting while the trainer is dead: 200 new actions (2 s of simulation)
         out = _kill_and_restart_trainer(g, peer, lambda o: len(peer.actions) - o["n_actions"] >= 200, 0)
         g.wait_trainer_done(peer, 120)
     finally:
