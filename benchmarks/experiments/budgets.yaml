@@ -38,7 +38,8 @@ medium:
 long:
   # 20 % of the paper, on medium's Stage 1: 400k steps, 200k of them warm-up (the 1:1 split). Made for
   # the Diagonal Maze question of the medium budget (BENCHMARKS.md): does the HL find the route to the
-  # goal when it has twice the warm-up? Runs ~15 min (SPiRL) to ~20 min (Skill-Critic) on one core.
+  # goal when it has twice the warm-up? Measured: 40 min (SPiRL) and 52 min (Skill-Critic) per run on one
+  # core of a shared 2-core Intel Xeon (2026-12-17).
   stage1: medium
   trainer:
     total_steps: 400000
