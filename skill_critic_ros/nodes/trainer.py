@@ -248,7 +248,9 @@ class Trainer(ParamNode):
     def _watchdog(self) -> None:
         self._process()
         waiting = self.joiner.waiting
-        if waiting is not None and not self._done:
+        # a piece still in flight (the next state can overtake the action that caused it) is normal; report
+        # only a head that has waited half its join_timeout
+        if waiting is not None and not self._done and time.monotonic() - waiting[1] >= self.cfg.join_timeout / 2:
             self._log_every("wait", 5.0, f"waiting for a missing piece of tick {waiting[0]} (dropped after "
                             f"join_timeout = {self.cfg.join_timeout} s; permit {self._permit})")
 
