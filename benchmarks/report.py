@@ -45,7 +45,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.experiments import DEFAULT_RUNS_ROOT, DONE_NAME, fmt_time, read_json  # noqa: E402
+from benchmarks.experiments import DEFAULT_RUNS_ROOT, DONE_NAME, atomic_write_json, fmt_time, read_json  # noqa: E402
 
 PIPELINE_GRAPH = "ros-graph"
 LABELS = {"skill_critic": "Skill-Critic", "spirl": "SPiRL", "reskill": "ReSkill", "sac": "SAC", "bc_sac": "BC+SAC"}
@@ -195,8 +195,6 @@ def merge_runs(live: Sequence[RunData], archived: Sequence[RunData]) -> list[Run
 
 def write_archive(r: RunData, dest: Path, rollout: tuple[np.ndarray, float] | None) -> None:
     """Copy a run's metrics and markers (and its final rollout) to ``dest``; each file written atomically."""
-    from benchmarks.experiments import atomic_write_json
-
     if Path(r.dir).resolve() == dest.resolve():
         return
     dest.mkdir(parents=True, exist_ok=True)
@@ -230,13 +228,6 @@ def archived_rollout(run_dir: Path, env_steps: int) -> tuple[np.ndarray, float] 
         if int(f["env_steps"]) != env_steps:
             return None
         return np.asarray(f["xy"]), float(f["ret"])
-
-
-def run_rollout(r: RunData) -> tuple[np.ndarray, float] | None:
-    """The final policy's deterministic rollout: from the checkpoint, else from the archive, else None."""
-    if (Path(r.dir) / "checkpoint.pt").is_file():
-        return final_policy_trajectory(r.dir)
-    return archived_rollout(r.dir, r.last_step())
 
 
 def group(runs: Sequence[RunData]) -> dict[tuple[str, str, str], list[RunData]]:
@@ -413,17 +404,19 @@ def plot_trajectories(groups: dict, task: str, variants: Sequence[str], out_dir:
     if task not in builtin_layout_names():
         return []
     layout = builtin_layout(task)
-    by_seed: dict[int, list[tuple[str, RunData]]] = defaultdict(list)
+    # a run's final policy is rolled out from its checkpoint, or (runs/ gone) taken from the archive
+    by_seed: dict[int, list[tuple[str, RunData, tuple | None]]] = defaultdict(list)
     for (t, variant, pipe), runs in groups.items():
         if t == task and variant in variants:
             for r in runs:
-                if (r.dir / "checkpoint.pt").is_file() or archived_rollout(r.dir, r.last_step()) is not None:
-                    by_seed[r.seed].append((label(variant, pipe), r))
+                kept = None if (r.dir / "checkpoint.pt").is_file() else archived_rollout(r.dir, r.last_step())
+                if kept is not None or (r.dir / "checkpoint.pt").is_file():
+                    by_seed[r.seed].append((label(variant, pipe), r, kept))
     paths = []
     for seed, items in sorted(by_seed.items()):
         trajs, labels = [], []
-        for name, r in sorted(items, key=lambda x: variants.index(x[1].variant) if x[1].variant in variants else 0):
-            xy, ret = run_rollout(r)
+        for name, r, kept in sorted(items, key=lambda x: variants.index(x[1].variant) if x[1].variant in variants else 0):
+            xy, ret = kept if kept is not None else final_policy_trajectory(r.dir)
             if trajectories is not None:
                 trajectories[run_key(r)] = (xy, ret)
             to_goal = np.linalg.norm(xy - layout.cell_to_xy(layout.goal)[None, :2], axis=1)
@@ -596,8 +589,6 @@ def main(argv: list[str] | None = None) -> int:
         if len(datasets) == 1 and next(iter(datasets)).is_file():
             demo_share = demo_diagonal_share(next(iter(datasets)))
             if not args.no_archive:
-                from benchmarks.experiments import atomic_write_json
-
                 out.mkdir(parents=True, exist_ok=True)
                 atomic_write_json(stage1_path, {"dataset": os.path.relpath(next(iter(datasets)), ROOT),
                                                 "demo_diagonal_share": demo_share})
