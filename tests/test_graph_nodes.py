@@ -546,3 +546,68 @@ def test_trainer_joins_by_tick_drops_unmatched_pieces_and_counts_bad_input(maze,
         rc = child.wait(timeout=30)
     assert rc == 0, child.log
     assert "/trainer up, mode=skill_critic" in child.log
+
+
+def test_resumed_trainer_weights_act_on_any_state_until_the_first_state_anchors_them(maze, peer, tmp_path):
+    """A resumed trainer cannot know where the simulation stands until it sees a state, and the first one
+    it is sent can be lost while its subscription is matched. Its first weights must therefore let the
+    policies act on whatever state the simulation holds (no ``valid_until``; a limit from a guessed anchor
+    lay below it, and the policies waited for weights that only a seen state would bring: one action
+    timeout). The first state it sees re-anchors them to the next sync point in the simulation's index."""
+    steps = 100
+    env = make_env(TASK, max_episode_steps=steps)
+    spec, skills_path = env.spec, maze[1]
+    common = (f"task:={TASK}", f"max_episode_steps:={steps}", f"skill_checkpoint:={skills_path}",
+              f"run_dir:={tmp_path / 'run'}", "learning_starts:=1000", "join_timeout:=0.3", "metrics_period:=0.1",
+              "tensorboard:=false", "eval_interval:=0", "eval_episodes:=1", "checkpoint_interval:=0",
+              "critic_hidden:=[16]", "policy_sync_interval:=50", "resume:=true")
+    z = np.full(NZ, 0.25, np.float32)
+
+    def weights_of(p: Peer) -> list:
+        got = []
+        p.node.create_subscription(UInt8MultiArray, topics.policy_weights("ll"),
+                                   lambda m: got.append(weights_msg.decode(m, "ll")), qos.POLICY_WEIGHTS)
+        return got
+
+    # a first trainer runs 20 env steps from a fresh simulation and exits with its checkpoint
+    first = Child(node_cmd(TRAINER, *common, "total_steps:=20"), tmp_path / "first.log")
+    p = peer("first_peer", first, ready_text="up, mode=")
+    w1 = weights_of(p)
+    for key in ("state", "action", "skill"):
+        wait_matched(p, key, 1, first)
+    p.spin_until(lambda: w1, 60, "the first trainer's weights", first)
+    assert (w1[0].version, w1[0].valid_until) == (0, 50)  # a new run presumes a fresh simulation: exact
+    p.send_spec(spec)
+    obs, _ = env.reset(seed=episode_seed(0, 0))
+    for t in range(21):
+        p.send_state(spec, t, 0, t, obs, seed=episode_seed(0, 0) if t == 0 else None)
+        if t % H == 0:
+            p.pub["skill"].publish(skill_msg.encode(t, 0, H, z))
+        p.pub["action"].publish(action_msg.encode(t, 0, [0.4, 0.4]))
+        obs = env.step(np.array([0.4, 0.4], np.float32))[0]
+    assert first.wait(timeout=60) == 0, first.log
+    assert "done: 20 env steps" in first.log, first.log
+
+    # the restarted trainer: its simulation went on to tick 200 of episode 3 (env-step index 197)
+    second = Child(node_cmd(TRAINER, *common, "total_steps:=1000"), tmp_path / "second.log")
+    p2 = peer("second_peer", second, ready_text="up, mode=")
+    w2 = weights_of(p2)
+    try:
+        for key in ("state", "action", "skill"):
+            wait_matched(p2, key, 1, second)
+        p2.spin_until(lambda: w2, 60, "the resumed trainer's weights", second)
+        assert w2[0].version == 1 and w2[0].valid_until is None, w2[0]
+        held = HeldWeights("ll", lambda: weights_msg.bytes_to_state_dict(w2[0].payload), lambda sd: None)
+        assert held.offer(w2[0])[0] == APPLIED and held.ready_for(197, wait_for_weights=True)
+        p2.send_spec(spec)
+        p2.send_state(spec, 200, 3, 5, obs)  # mid-episode: no episode statistics, no transition
+        p2.spin_until(lambda: len(w2) >= 2, 60, "the weights re-anchored at the first state", second)
+        # valid up to the next sync point (env step 50 of the trainer's count, 30 after its 20)
+        assert (w2[1].version, w2[1].valid_until) == (2, 197 + 30), w2[1]
+        assert w2[1].session == w2[0].session != w1[0].session
+    finally:
+        second.proc.send_signal(signal.SIGINT)
+        rc = second.wait(timeout=30)
+    assert rc == 0, second.log
+    assert "resuming at tick 200 (env-step index 197)" in second.log, second.log
+    assert "not a fresh simulation" not in second.log

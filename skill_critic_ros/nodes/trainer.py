@@ -35,6 +35,8 @@ anchors the checkpoint's env steps at the first state it sees (``_anchor_at``). 
 continue from the checkpoint, below what the dead trainer published after it. With the gate, sim_bridge is
 held at the dead trainer's last permit and its held state was published before this node subscribed; the
 latched ``step_request`` says which tick it waits for, and the first permits are granted from there.
+Until the first state has anchored it, the resumed node's weights carry no ``valid_until`` (the first state
+it is sent can be lost while its subscription is still being matched); the anchor re-publishes them with one.
 """
 from __future__ import annotations
 
@@ -121,7 +123,10 @@ class Trainer(ParamNode):
         self.counts: Counter[str] = Counter({k: 0 for k in ("episodes_abandoned", "foreign_episode_seeds",
                                                              "env_spec_mismatch")})
         self._no_z = np.zeros(0, np.float32)
-        self._anchor = (0, self.env_steps)  # (env-step index of a state, trainer env steps at it)
+        # (env-step index of a state, trainer env steps at it): a new run presumes a fresh simulation (its
+        # first weights are exact, valid until the first sync point); a resumed one cannot know where the
+        # simulation stands until it sees a state, so its first weights carry no limit (_publish_weights)
+        self._anchor: tuple[int, int] | None = None if resumed else (0, 0)
         self._anchored = False
         self._spec_ok = False
         self._done = False
@@ -265,7 +270,7 @@ class Trainer(ParamNode):
         self._grant()
 
     def _env_steps_of(self, s) -> int:
-        s0, n0 = self._anchor
+        s0, n0 = self._anchor  # set by the first state (_anchor_at)
         return n0 + weights_msg.env_step_index(s.tick, s.episode) - s0
 
     def _handle(self, ev) -> None:
@@ -297,13 +302,18 @@ class Trainer(ParamNode):
             self._advance(self._env_steps_of(s), self._stats if s.done else None)
 
     def _anchor_at(self, s) -> None:
-        """The first state fixes how its env-step index maps to this trainer's env steps."""
+        """The first state fixes how its env-step index maps to this trainer's env steps; the weights are
+        re-published with the ``valid_until`` that follows from it unless the presumed anchor was right."""
         self._anchored = True
         index = weights_msg.env_step_index(s.tick, s.episode)
         if (index, self.env_steps) != self._anchor:
-            self._anchor = (index, self.env_steps)
-            self.get_logger().warning(f"first state is tick {s.tick} (env-step index {index}), not a fresh "
-                                      "simulation: re-publishing the weights for it")
+            presumed, self._anchor = self._anchor, (index, self.env_steps)
+            if presumed is not None:
+                self.get_logger().warning(f"first state is tick {s.tick} (env-step index {index}), not a fresh "
+                                          "simulation: re-publishing the weights for it")
+            else:
+                self.get_logger().info(f"resuming at tick {s.tick} (env-step index {index}): re-publishing the "
+                                       "weights with the limit of the next sync point")
             self._publish_weights()
 
     def _new_episode(self, s) -> None:
@@ -346,12 +356,21 @@ class Trainer(ParamNode):
             self._finish()
 
     # ----------------------------------------------------------------------------- outputs ---
-    def _sim_index(self, n: int) -> int:
+    def _sim_index(self, n: int) -> int | None:
+        """The simulation's env-step index of this trainer's env-step count n (None before the anchor)."""
+        if self._anchor is None:
+            return None
         s0, n0 = self._anchor
         return s0 + n - n0
 
     def _publish_weights(self) -> None:
-        """Both policies' weights, valid up to the next sync point (in the simulation's env-step index)."""
+        """Both policies' weights, valid up to the next sync point (in the simulation's env-step index).
+
+        Before a resumed trainer has seen a state: with no limit. A limit computed from a guessed anchor
+        could lie below the state the simulation holds back, and the policies would wait for weights that
+        come only once this node sees a state -- never, if that state was published before this node's
+        subscription matched (the simulation then times out). The gate lets the simulation move at most
+        PERMIT_WINDOW ticks on these weights before the first state re-anchors them (_anchor_at)."""
         self.version += 1
         until = self._sim_index(self.learner.next_policy_sync(self.env_steps))
         agent = self.learner.agent
