@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import csv
 import functools
+import hashlib
 import json
 import math
 import os
@@ -378,6 +379,27 @@ def diagonal_share(xy: np.ndarray, window: int = DIAGONAL_WINDOW, min_distance: 
     return float(dist[diagonal].sum() / dist[moving].sum())
 
 
+def sha256_of(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def stage1_fingerprint(runs: Sequence[RunData], dataset: Path) -> dict[str, str]:
+    """SHA-256 of the demonstrations and of the Stage 1 checkpoint the runs name, so that a Stage 1 rebuilt
+    in a later session (runs/ is not kept) can be checked to be the one the archived runs used."""
+    out = {"dataset_sha256": sha256_of(dataset)}
+    skills = {Path(str(tok).split("=", 1)[1]) for r in runs for tok in (r.command or [])
+              if str(tok).startswith("skill_checkpoint=")}
+    skills = {d if d.is_absolute() else ROOT / d for d in skills}
+    if len(skills) == 1 and next(iter(skills)).is_file():
+        out["skill_checkpoint"] = os.path.relpath(next(iter(skills)), ROOT)
+        out["skill_checkpoint_sha256"] = sha256_of(next(iter(skills)))
+    return out
+
+
 def demo_diagonal_share(dataset_path: Path, episodes: int = 200) -> float:
     """``diagonal_share`` over the first ``episodes`` demonstrations of a Stage 1 dataset (distance-weighted)."""
     from sim_bridge.dataset import load_dataset
@@ -591,7 +613,8 @@ def main(argv: list[str] | None = None) -> int:
             if not args.no_archive:
                 out.mkdir(parents=True, exist_ok=True)
                 atomic_write_json(stage1_path, {"dataset": os.path.relpath(next(iter(datasets)), ROOT),
-                                                "demo_diagonal_share": demo_share})
+                                                "demo_diagonal_share": demo_share,
+                                                **stage1_fingerprint(runs, next(iter(datasets)))})
         elif not args.no_archive and stage1_path.is_file():  # the dataset is gone with runs/: its number is kept
             demo_share = float(read_json(stage1_path)["demo_diagonal_share"])
     if not args.no_archive:

@@ -6,6 +6,7 @@ re-invocation, continuation of an unfinished run from its checkpoint, and the re
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 import sys
@@ -197,6 +198,11 @@ def test_report_regenerates_from_its_archive_when_the_runs_are_gone(tiny, tmp_pa
     assert sorted(p.name for p in archive.iterdir()) == ["sac_s0", "skill_critic_ros_graph_s0", "skill_critic_s0"]
     assert all((d / "final_rollout.npz").is_file() for d in archive.iterdir())  # every run is drawn here
     assert "the demonstrations score" in first
+    # the Stage 1 the runs used is fingerprinted, so a Stage 1 rebuilt later can be checked against it
+    stage1 = json.loads((out / "stage1.json").read_text())
+    skills = tiny["root"] / "stage1" / "tiny" / "pretrain" / "skills.pt"
+    assert stage1["dataset_sha256"] == hashlib.sha256((tiny["root"] / "stage1" / "tiny" / "demos.h5").read_bytes()).hexdigest()
+    assert stage1["skill_checkpoint_sha256"] == hashlib.sha256(skills.read_bytes()).hexdigest()
     # the machine is gone: no runs, no checkpoints, no Stage 1 dataset
     shutil.rmtree(live)
     shutil.rmtree(graph)
