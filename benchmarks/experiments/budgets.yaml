@@ -39,7 +39,8 @@ long:
   # 20 % of the paper, on medium's Stage 1: 400k steps, 200k of them warm-up (the 1:1 split). Made for
   # the Diagonal Maze question of the medium budget (BENCHMARKS.md): does the HL find the route to the
   # goal when it has twice the warm-up? Measured: 40 min (SPiRL) and 52 min (Skill-Critic) per run on one
-  # core of a shared 2-core Intel Xeon (2026-12-17).
+  # core of a shared 2-core Intel Xeon (2026-12-17); 14-19 min and 19-26 min on the same model with
+  # no other work, 2-4 runs at once (2026-12-18).
   stage1: medium
   trainer:
     total_steps: 400000
