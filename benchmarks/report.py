@@ -490,6 +490,52 @@ def summarize(runs: Sequence[RunData]) -> dict[str, str]:
     }
 
 
+def phase_counts(r: RunData, edges: Sequence[int]) -> list[str]:
+    """'reached/episodes' of the training episodes that ended in each interval (edges[i], edges[i+1]]."""
+    s, v = r.series("episode/success")
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = v[(s > lo) & (s <= hi)]
+        out.append(f"{int(np.sum(sel > 0))}/{len(sel)}")
+    return out
+
+
+def phase_table(groups: dict, budget_def: dict | None) -> list[str]:
+    """Per run: the training episodes that reached the goal in each quarter of the budget (a final
+    evaluation of a few episodes swings widely; this shows when a method found the goal and whether it
+    kept it), and the LL's KL to its prior with alpha_a at the end (the LL-fine-tuning algorithms)."""
+    runs = sorted((r for rs in groups.values() for r in rs), key=lambda r: (r.task, label(r.variant), r.pipeline, r.seed))
+    runs = [r for r in runs if len(r.series("episode/success")[0])]
+    if not runs:
+        return []
+    total = int((budget_def or {}).get("trainer", {}).get("total_steps") or max(r.last_step() for r in runs))
+    edges = [round(total * i / 4) for i in range(5)]
+    heads = [f"{fmt_steps(lo)}-{fmt_steps(hi)}" for lo, hi in zip(edges[:-1], edges[1:])]
+    lines = ["Training episodes that reached the goal, per quarter of the budget (reached/episodes), the first "
+             "success, and at the last update the LL's divergence with its temperature: KL to the action prior "
+             "and alpha_a (Skill-Critic), or log pi and the SAC alpha (the flat algorithms, ReSkill's residual, "
+             "the uniform-prior ablation):", "",
+             "| task | variant | pipeline | seed | " + " | ".join(heads) + " | first success | LL divergence / alpha |",
+             "|" + "---|" * (len(heads) + 6)]
+    for r in runs:
+        first = r.first_success_step()
+        alpha = r.last("ll/alpha")
+        kl, log_pi = r.last("ll/kl"), r.last("ll/log_pi")
+        ll = ("-" if not math.isfinite(alpha) else f"KL {kl:.2f} / {alpha:.3g}" if math.isfinite(kl)
+              else f"log pi {log_pi:.2f} / {alpha:.3g}" if math.isfinite(log_pi) else "-")
+        lines.append(f"| {r.task} | {label(r.variant)} | {r.pipeline} | {r.seed} | " + " | ".join(phase_counts(r, edges))
+                     + f" | {fmt_steps(first) if math.isfinite(first) else 'never'} | {ll} |")
+    return lines + [""]
+
+
+def fmt_steps(n: float) -> str:
+    """200000 -> '200k', 1500000 -> '1.5M', 46123 -> '46k'."""
+    n = float(n)
+    if n >= 1e6:
+        return f"{n / 1e6:.3g}M"
+    return f"{n / 1e3:.0f}k" if n >= 1e3 else f"{n:.0f}"
+
+
 def machine() -> str:
     model = platform.processor() or "unknown CPU"
     try:
@@ -517,6 +563,7 @@ def results_markdown(groups: dict, experiment: str, budget: str, budget_def: dic
               "time to goal = first step within the goal radius, over the evaluations that reached it "
               "(k/n seeds); steps to first success = env steps until any training episode or evaluation first "
               "reached the goal; ± = std over seeds.", ""]
+    lines += phase_table(groups, budget_def)
     if rollouts:
         lines += ["Final policies, one deterministic rollout from the evaluation start (trajectory plots): "
                   "return, the closest Euclidean distance to the goal centre (m; the goal radius is "

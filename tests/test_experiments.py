@@ -176,6 +176,20 @@ def test_report_writes_curves_trajectories_and_table(tiny):
     assert any("| Skill-Critic | in-process |" in r for r in rows)
     assert any("| Skill-Critic | ros-graph |" in r for r in rows)
     assert all("| 300 |" in r for r in rows)  # env steps column
+    # per run: training episodes that reached the goal per quarter of the budget, first success, LL state
+    phases = [line for line in text.splitlines() if line.startswith("| diagonal_maze") and line.count("|") == 11]
+    assert len(phases) == 3
+    assert "| 0-75 | 75-150 | 150-225 | 225-300 |" in text
+    sc = next(line for line in phases if "| Skill-Critic | in-process |" in line)
+    run = report.load_run(tiny["runs"]["skill_critic"])
+    s, v = run.series("episode/success")
+    cells = [c.strip() for c in sc.split("|")[5:9]]
+    assert cells == [f"{int(np.sum(v[(s > lo) & (s <= lo + 75)] > 0))}/{int(np.sum((s > lo) & (s <= lo + 75)))}"
+                     for lo in (0, 75, 150, 225)]
+    assert sum(int(c.split("/")[1]) for c in cells) == len(v)  # every training episode counted once
+    assert f"KL {run.last('ll/kl'):.2f} / {run.last('ll/alpha'):.3g}" in sc
+    sac = next(line for line in phases if "| SAC |" in line)
+    assert "log pi " in sac
     # re-running replaces the section instead of appending a second one
     assert report.main(args) == 0
     assert md.read_text().count("<!-- report:tiny:tiny begin -->") == 1
