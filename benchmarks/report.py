@@ -503,7 +503,7 @@ def phase_counts(r: RunData, edges: Sequence[int]) -> list[str]:
 def phase_table(groups: dict, budget_def: dict | None) -> list[str]:
     """Per run: the training episodes that reached the goal in each quarter of the budget (a final
     evaluation of a few episodes swings widely; this shows when a method found the goal and whether it
-    kept it), and the LL's KL to its prior with alpha_a at the end (the LL-fine-tuning algorithms)."""
+    kept it), and the LL's divergence and temperature at the last update (algorithms with an LL update)."""
     runs = sorted((r for rs in groups.values() for r in rs), key=lambda r: (r.task, label(r.variant), r.pipeline, r.seed))
     runs = [r for r in runs if len(r.series("episode/success")[0])]
     if not runs:
