@@ -387,13 +387,18 @@ def sha256_of(path: Path) -> str:
     return h.hexdigest()
 
 
+def command_paths(runs: Sequence[RunData], name: str) -> set[Path]:
+    """The paths the runs' commands set for trainer parameter ``name`` (run_info.json: --set name=...)."""
+    paths = {Path(str(tok).split("=", 1)[1]) for r in runs for tok in (r.command or [])
+             if str(tok).startswith(f"{name}=")}
+    return {d if d.is_absolute() else ROOT / d for d in paths}
+
+
 def stage1_fingerprint(runs: Sequence[RunData], dataset: Path) -> dict[str, str]:
     """SHA-256 of the demonstrations and of the Stage 1 checkpoint the runs name, so that a Stage 1 rebuilt
     in a later session (runs/ is not kept) can be checked to be the one the archived runs used."""
     out = {"dataset_sha256": sha256_of(dataset)}
-    skills = {Path(str(tok).split("=", 1)[1]) for r in runs for tok in (r.command or [])
-              if str(tok).startswith("skill_checkpoint=")}
-    skills = {d if d.is_absolute() else ROOT / d for d in skills}
+    skills = command_paths(runs, "skill_checkpoint")
     if len(skills) == 1 and next(iter(skills)).is_file():
         out["skill_checkpoint"] = os.path.relpath(next(iter(skills)), ROOT)
         out["skill_checkpoint_sha256"] = sha256_of(next(iter(skills)))
@@ -652,9 +657,7 @@ def main(argv: list[str] | None = None) -> int:
     demo_share = math.nan
     stage1_path = out / STAGE1_NAME
     if rollouts:  # the right-angle baseline: the Stage 1 demonstrations these runs were pretrained from
-        datasets = {Path(str(tok).split("=", 1)[1]) for r in runs for tok in (r.command or [])
-                    if str(tok).startswith("dataset=")}  # run_info.json's command: --set dataset=...
-        datasets = {d if d.is_absolute() else ROOT / d for d in datasets}
+        datasets = command_paths(runs, "dataset")
         if len(datasets) == 1 and next(iter(datasets)).is_file():
             demo_share = demo_diagonal_share(next(iter(datasets)))
             if not args.no_archive:
