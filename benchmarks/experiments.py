@@ -23,6 +23,10 @@ in-process runner), so a crash of one run does not stop the others; ``--workers`
     attempts.jsonl                         one line per attempt: start step, seconds, exit status
     done.json                              written atomically after the final checkpoint was verified
 
+Forks: a variant with ``fork_from: <variant>`` (skill_critic) starts at that variant's warm-up checkpoint
+of the same seed (``train_main --fork-from``; the source sets ``warmup_checkpoint: true``) with its own LL
+settings. Sources are planned with their forks and run first; a fork waits until its fork point exists.
+
 Resuming: invoking the same command again skips runs whose ``done.json`` matches the budget's
 ``total_steps``, and continues every other run from its ``checkpoint.pt`` (``resume: true``); a run
 without a checkpoint restarts from scratch (its partial metrics are removed first, so no step is
@@ -54,6 +58,7 @@ if str(ROOT) not in sys.path:
 EXPERIMENTS_DIR = Path(__file__).resolve().parent / "experiments"
 DEFAULT_RUNS_ROOT = ROOT / "runs" / "experiments"
 DONE_NAME = "done.json"
+WARMUP_CHECKPOINT_NAME = "checkpoint_warmup.pt"  # skill_critic_ros.core.runner.WARMUP_CHECKPOINT_NAME
 DONE_FORMAT = "skill_critic_ros.experiment_run/1"
 PIPELINE_IN_PROCESS = "in-process"
 STOP_DEADLINE_S = 30.0  # SIGINT -> SIGKILL
@@ -77,6 +82,7 @@ class Variant:
     task: str
     algo: str
     overrides: dict = field(default_factory=dict, hash=False, compare=False)
+    fork_from: str = ""  # another variant (same task, skill_critic) whose warm-up checkpoint this run starts at
 
 
 @dataclass(frozen=True)
@@ -162,7 +168,11 @@ def load_experiment(name_or_path: str) -> Experiment:
         missing = {"name", "task", "algo"} - set(v)
         if missing:
             raise DefinitionError(f"{where} lacks {sorted(missing)}")
-        variants.append(Variant(str(v["name"]), str(v["task"]), str(v["algo"]), dict(v.get("set") or {})))
+        unknown = set(v) - {"name", "task", "algo", "set", "fork_from"}
+        if unknown:
+            raise DefinitionError(f"{where} has unknown keys {sorted(unknown)} (allowed: name, task, algo, set, fork_from)")
+        variants.append(Variant(str(v["name"]), str(v["task"]), str(v["algo"]), dict(v.get("set") or {}),
+                                str(v.get("fork_from") or "")))
     if not variants:
         raise DefinitionError(f"{path}: no 'grid' and no 'variants'")
     seen = set()
@@ -173,6 +183,18 @@ def load_experiment(name_or_path: str) -> Experiment:
         if (v.task, v.name) in seen:
             raise DefinitionError(f"{path}: variant {v.name!r} appears twice for task {v.task!r}")
         seen.add((v.task, v.name))
+    by_key = {(v.task, v.name): v for v in variants}
+    for v in variants:
+        if not v.fork_from:
+            continue
+        src = by_key.get((v.task, v.fork_from))
+        where = f"{path}: variant {v.name!r}: fork_from {v.fork_from!r}"
+        if src is None or src.fork_from:
+            raise DefinitionError(f"{where} must name a variant of task {v.task!r} that is not a fork itself")
+        if v.algo != "skill_critic" or src.algo != "skill_critic":
+            raise DefinitionError(f"{where}: only skill_critic variants fork from skill_critic variants")
+        if src.overrides.get("warmup_checkpoint") is not True:
+            raise DefinitionError(f"{where}: the source must set warmup_checkpoint: true (its fork point)")
     if "budgets" in doc:
         budgets = doc["budgets"]
     elif "budgets_file" in doc:
@@ -275,6 +297,7 @@ class Run:
     stage1: Stage1
     extra: dict = field(default_factory=dict)  # command-line --set overrides (all runs)
     python: str = sys.executable
+    source: "Run | None" = None  # the run whose warm-up checkpoint this one forks from (variant.fork_from)
 
     @property
     def name(self) -> str:
@@ -297,8 +320,14 @@ class Run:
         owned = {"task": self.variant.task, "algo": self.variant.algo, "seed": self.seed, "run_dir": str(self.dir),
                  "resume": True, "skill_checkpoint": str(self.stage1.skills), "dataset": str(self.stage1.demos),
                  "num_threads": 1}
+        fork = ["--fork-from", str(self.fork_point)] if self.source is not None else []
         return [self.python, "-m", "skill_critic_ros.train_main", *files,
-                *set_args(self.trainer_values()), *set_args(owned)]
+                *set_args(self.trainer_values()), *set_args(owned), *fork]
+
+    @property
+    def fork_point(self) -> Path:
+        """The source's warm-up checkpoint (fork runs only)."""
+        return self.source.dir / WARMUP_CHECKPOINT_NAME
 
     def done(self) -> dict | None:
         """The done marker if it is valid for this budget (same total_steps, checkpoint present)."""
@@ -408,12 +437,30 @@ def stop_process(proc: subprocess.Popen, deadline_s: float = STOP_DEADLINE_S) ->
         pass
 
 
-def execute(run: Run, stop: threading.Event, running: dict) -> Outcome:
-    """Run (or continue) one Stage 2 run in a subprocess; write done.json when it finished."""
+def wait_for_fork_point(run: Run, stop: threading.Event, finished: dict) -> Outcome | None:
+    """A fork run waits until its source has written the warm-up checkpoint; an Outcome if it never will."""
+    while not run.fork_point.is_file():
+        if stop.is_set():
+            return Outcome(run, "interrupted")
+        ended = finished.get(run.source.name)
+        if ended is not None and ended.is_set() and not run.fork_point.is_file():
+            return Outcome(run, "failed", detail=f"source {run.source.name} ended without {run.fork_point}")
+        time.sleep(1.0)
+    return None
+
+
+def execute(run: Run, stop: threading.Event, running: dict, finished: dict | None = None) -> Outcome:
+    """Run (or continue) one Stage 2 run in a subprocess; write done.json when it finished.
+
+    ``finished``: run name -> threading.Event set when that run's execute returned (fork sources)."""
     if run.done() is not None:
         return Outcome(run, "skipped")
     if stop.is_set():
         return Outcome(run, "interrupted")
+    if run.source is not None and not (run.dir / "checkpoint.pt").is_file():
+        waited = wait_for_fork_point(run, stop, finished or {})
+        if waited is not None:
+            return waited
     run.dir.mkdir(parents=True, exist_ok=True)
     ckpt = run.dir / "checkpoint.pt"
     start_step = checkpoint_steps(ckpt) if ckpt.is_file() else 0
@@ -423,7 +470,8 @@ def execute(run: Run, stop: threading.Event, running: dict) -> Outcome:
     atomic_write_json(run.dir / "run_info.json", {
         "experiment": run.experiment, "budget": run.budget.name, "task": run.variant.task,
         "variant": run.variant.name, "algo": run.variant.algo, "seed": run.seed, "pipeline": PIPELINE_IN_PROCESS,
-        "overrides": run.trainer_values(), "stage1": str(run.stage1.skills), "command": cmd})
+        "overrides": run.trainer_values(), "stage1": str(run.stage1.skills), "command": cmd,
+        **({"fork_from": str(run.fork_point)} if run.source is not None else {})})
     t0 = time.time()
     with open(run.dir / "train.log", "a") as log:
         log.write(f"\n=== attempt {now_iso()} from step {start_step}\n$ {' '.join(cmd)}\n")
@@ -459,12 +507,15 @@ def execute(run: Run, stop: threading.Event, running: dict) -> Outcome:
     return Outcome(run, "done", seconds)
 
 
-def execute_safely(run: Run, stop: threading.Event, running: dict) -> Outcome:
+def execute_safely(run: Run, stop: threading.Event, running: dict, finished: dict | None = None) -> Outcome:
     """``execute`` with any harness-side error (e.g. an unreadable checkpoint) turned into a failed run."""
     try:
-        return execute(run, stop, running)
+        return execute(run, stop, running, finished)
     except Exception as e:  # noqa: BLE001 -- one broken run must not stop the others
         return Outcome(run, "failed", detail=f"{type(e).__name__}: {e}")
+    finally:
+        if finished is not None and run.name in finished:
+            finished[run.name].set()
 
 
 def plan_runs(exp: Experiment, budget: Budget, root: Path, seeds: Sequence[int] | None = None,
@@ -476,7 +527,18 @@ def plan_runs(exp: Experiment, budget: Budget, root: Path, seeds: Sequence[int] 
         raise DefinitionError(f"no variant of {exp.name} matches tasks={tasks} variants={variants}")
     runs = [Run(exp.name, budget, v, s, root, stage1, dict(extra or {}), python)
             for s in (seeds or exp.seeds) for v in chosen]  # seed-major: every variant gets seed 0 first
-    return stage1, runs
+    by_key = {(r.variant.task, r.variant.name, r.seed): r for r in runs}
+    for r in runs:
+        if r.variant.fork_from:
+            src = by_key.get((r.variant.task, r.variant.fork_from, r.seed))
+            if src is None:  # the source was filtered out: plan it too (it is skipped if done)
+                v = next(v for v in exp.variants if (v.task, v.name) == (r.variant.task, r.variant.fork_from))
+                src = by_key[(v.task, v.name, r.seed)] = Run(exp.name, budget, v, r.seed, root, stage1,
+                                                              dict(extra or {}), python)
+            r.source = src
+    planned = list(by_key.values())
+    # sources before forks, so the workers start on the runs the forks wait for
+    return stage1, sorted(planned, key=lambda r: r.source is not None)
 
 
 def run_experiment(stage1: Stage1, runs: list[Run], workers: int, progress_interval_s: float = 30.0,
@@ -514,7 +576,8 @@ def _run_all(stage1: Stage1, runs: list[Run], workers: int, progress_interval_s:
           f"{len(todo)} to run on {workers} workers; {total_steps} env steps in all")
     t0 = time.time()
     pool = ThreadPoolExecutor(max_workers=max(1, workers))
-    futures = [pool.submit(execute_safely, r, stop, running) for r in runs]
+    finished = {r.source.name: threading.Event() for r in runs if r.source is not None}
+    futures = [pool.submit(execute_safely, r, stop, running, finished) for r in runs]
     announced = False
     try:
         last = 0.0

@@ -24,6 +24,8 @@ trainer:
     # --- schedule (Alg. 1) ----------------------------------------------------------------------
     total_steps: 100000
     hl_warmup_steps: 30000            # paper: 1M on the mazes; LL frozen at the decoder mean until then
+    ll_policy_delay_steps: 0          # skill_critic: Q^a alone learns this long after the warm-up (0 = Alg. 1;
+                                      # a diagnostic: the LL policy then starts on a fitted critic)
     learning_starts: 5000             # 2.5 maze episodes with the initial (prior) policies, then updates
     hl_updates_per_skill: 1.0         # reference: one HL step per skill (H env steps)
     ll_updates_per_step: 0.1          # reference: one LL step per H env steps
@@ -64,6 +66,9 @@ trainer:
     eval_episodes: 2                  # 2 x 2000 steps ~ 2 s per evaluation
     checkpoint_interval: 20000
     checkpoint_replay: true           # needed for an exact resume (~25 MB per 100k steps)
+    warmup_checkpoint: false          # skill_critic: keep checkpoint_warmup.pt from the end of the warm-up, so
+                                      # variants can fork there (train_main --fork-from; the paper's ablations
+                                      # all continue one warm-up)
     log_interval: 1000
     progress_interval_s: 10.0
     tensorboard: true

@@ -2,6 +2,11 @@
 
     python -m skill_critic_ros.train_main --params-file params/tasks/diagonal_maze.yaml --set algo=spirl
     python -m skill_critic_ros.train_main --params-file params/tasks/diagonal_maze.yaml --set resume=true
+    python -m skill_critic_ros.train_main ... --set resume=true --fork-from OTHER_RUN/checkpoint_warmup.pt
+
+``--fork-from`` starts a skill_critic run at another run's warm-up checkpoint (``warmup_checkpoint``),
+with this run's LL settings (``skill_critic_ros.core.runner.fork_run``); if ``run_dir`` already holds a
+checkpoint and ``resume`` is true, that checkpoint is continued instead (the fork was made earlier).
 
 Parameters: params/trainer.yaml (defaults), then each ``--params-file`` (ROS format; sections
 ``trainer`` and ``/**``), then ``--set name=value`` (or ``--ros-args -p name:=value``). Schema,
@@ -33,17 +38,36 @@ def main(argv: list[str] | None = None) -> int:
     if "-h" in rest or "--help" in rest:
         print(_usage())
         return 0
+    fork_from = None
+    if "--fork-from" in rest:
+        i = rest.index("--fork-from")
+        if i + 1 >= len(rest):
+            print("train_main: --fork-from needs a checkpoint path", file=sys.stderr)
+            return 2
+        fork_from = rest[i + 1]
+        rest = rest[:i] + rest[i + 2:]
     if rest:
         print(f"train_main: unexpected arguments {rest} (use --params-file F and --set name=value)", file=sys.stderr)
         return 2
+    import dataclasses
+    from pathlib import Path
+
     from skill_critic_ros.core.algo import AlgoConfig
-    from skill_critic_ros.core.runner import run_training
+    from skill_critic_ros.core.io import CheckpointError
+    from skill_critic_ros.core.runner import CHECKPOINT_NAME, fork_run, run_training
 
     try:
         cfg = AlgoConfig.resolve(files, overrides)
     except (ParamError, ValueError, FileNotFoundError) as e:
         print(f"train_main: {e}", file=sys.stderr)
         return 2
+    if fork_from is not None and not (cfg.resume and (Path(cfg.path("run_dir")) / CHECKPOINT_NAME).is_file()):
+        try:
+            fork_run(fork_from, cfg)
+        except (CheckpointError, OSError) as e:
+            print(f"train_main: --fork-from {fork_from}: {e}", file=sys.stderr)
+            return 2
+        cfg = dataclasses.replace(cfg, resume=True)
     try:
         summary = run_training(cfg)
     except KeyboardInterrupt:

@@ -273,6 +273,44 @@ def test_a_failing_run_is_reported_and_the_others_still_count(tiny):
         assert (d / "done.json").is_file()
 
 
+def test_fork_variants_start_at_their_sources_warmup_checkpoint(tiny):
+    """fork_from: the source keeps its warm-up checkpoint, the fork waits for it, starts there with its own
+    LL settings (train_main --fork-from), and carries the source's warm-up rows in its metrics."""
+    source = {"name": "sc_src", "task": "diagonal_maze", "algo": "skill_critic", "set": {"warmup_checkpoint": True}}
+    fork = {"name": "sc_fork", "task": "diagonal_maze", "algo": "skill_critic", "fork_from": "sc_src",
+            "set": {"delta_a": 3.0}}
+    f = tiny["tmp"] / "tiny_fork.yaml"
+    f.write_text(yaml.safe_dump(dict(TINY, name="tinyfork", variants=[fork, source])))
+    exp = experiments.load_experiment(str(f))
+    _, runs = experiments.plan_runs(exp, exp.budget("tiny"), tiny["root"], variants=["sc_fork"])
+    assert [r.variant.name for r in runs] == ["sc_src", "sc_fork"]  # the source is planned, and first
+    cmd = runs[1].command()
+    assert cmd[-2:] == ["--fork-from", str(runs[0].dir / "checkpoint_warmup.pt")]
+    assert experiments.main(["run", str(f), *tiny["base"], "--workers", "2", "--variants", "sc_fork"]) == 0
+    src_dir, fork_dir = runs[0].dir, runs[1].dir
+    assert (src_dir / "checkpoint_warmup.pt").is_file() and (fork_dir / "done.json").is_file()
+    assert "forked from" in (fork_dir / "train.log").read_text()
+    info = json.loads((fork_dir / "run_info.json").read_text())
+    assert info["fork_from"] == str(src_dir / "checkpoint_warmup.pt")
+    import csv
+    with open(src_dir / "metrics.csv") as a, open(fork_dir / "metrics.csv") as b:
+        rows_a, rows_b = list(csv.DictReader(a)), list(csv.DictReader(b))
+    warm = [r for r in rows_a if int(float(r["step"])) <= 100]  # hl_warmup_steps of the tiny budget
+    assert [r["step"] for r in rows_b[:len(warm)]] == [r["step"] for r in warm]
+    assert [r.get("hl/q") for r in rows_b[:len(warm)]] == [r.get("hl/q") for r in warm]
+    assert int(float(rows_b[-1]["step"])) == 300
+    # definitions: unknown keys, a source that is missing, a fork itself, or keeps no warm-up checkpoint
+    for variants, match in (([dict(source, fork="x")], "unknown keys"),
+                            ([dict(fork, fork_from="nope"), source], "must name a variant"),
+                            ([fork, dict(source, set={})], "warmup_checkpoint"),
+                            ([dict(fork, algo="spirl"), source], "only skill_critic")):
+        f.write_text(yaml.safe_dump(dict(TINY, variants=variants)))
+        with pytest.raises(experiments.DefinitionError, match=match):
+            experiments.load_experiment(str(f))
+    fork_exp = experiments.load_experiment("fork")  # the shipped fork experiment loads
+    assert any(v.fork_from for v in fork_exp.variants)
+
+
 def test_diagonal_share_separates_right_angles_from_diagonal_motion():
     t = np.linspace(0.0, 1.0, 101)[:, None]
     diagonal = np.hstack([t, t]) * 5.0  # 45 degrees: every window is diagonal

@@ -10,6 +10,8 @@ counter and RNG state.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import torch
 
@@ -18,7 +20,7 @@ from ros_helpers import Child
 from sim_bridge import make_env
 from skill_critic_ros.core.algo import AlgoConfig
 from skill_critic_ros.core.io import safe_torch_load
-from skill_critic_ros.core.runner import run_training
+from skill_critic_ros.core.runner import fork_state, load_skill_model, run_training
 
 MAX_STEPS, TOTAL, SEED = 60, 300, 3
 
@@ -51,7 +53,7 @@ def test_graph_stores_and_learns_exactly_what_the_runner_does(tmp_path):
         ll_updates_per_step=0.5, policy_sync_interval=100, batch_size_hl=16, batch_size_ll=16,
         replay_size_hl=500, replay_size_ll=2000, critic_hidden=[32, 32], actor_hidden=[32, 32], delta_a=5.0,
         eval_interval=150, eval_episodes=1, checkpoint_interval=0, log_interval=50, progress_interval_s=0.0,
-        tensorboard=False,
+        tensorboard=False, warmup_checkpoint=True,
     )
 
     def p(d: dict) -> list[str]:
@@ -92,6 +94,15 @@ def test_graph_stores_and_learns_exactly_what_the_runner_does(tmp_path):
     assert_same(g["replay_hl"], r["replay_hl"], "replay_hl")
     assert_same(g, r)
     assert_same(graph["assembler"], runner["assembler"], "assembler")
+    # the fork point (warmup_checkpoint): both kept the learner as it stood when the warm-up ended
+    gw, rw = (safe_torch_load(tmp_path / d / "checkpoint_warmup.pt") for d in ("graph", "runner"))
+    assert gw["env_steps"] == rw["env_steps"] == 150 and gw["learner"]["ll"]["updates"] == 0
+    forked = fork_state(gw, dataclasses.replace(cfg, delta_a=2.0), spec, load_skill_model(cfg, spec))
+    assert forked["format"] == gw["format"] and "acting_agent" not in forked  # the node resumes its own format
+    assert forked["config"]["delta_a"] == forked["learner"]["config"]["delta_a"] == 2.0
+    for s in (gw, rw):
+        s["learner"].pop("config")
+    assert_same(gw["learner"], rw["learner"], "warm-up learner")
 
 
 def test_flat_sac_runs_without_a_selector_and_the_trainer_resumes(tmp_path):

@@ -100,6 +100,34 @@ def test_ll_untouched_during_warmup_then_fine_tuned():
     assert not all(torch.equal(a, b) for a, b in zip(ll_policy, _params(learner.ll.policy)))
 
 
+def test_ll_policy_delay_trains_only_the_critic_first():
+    """ll_policy_delay_steps: after the warm-up Q^a learns alone (pi_a and alpha_a held) for that many
+    env steps, then all three learn; 0 (Alg. 1) trains the policy from the first LL update."""
+    env = ToyPointEnv(max_episode_steps=20)
+    sm = tiny_skill_model(env.spec, H=H, nz=NZ)
+    learner = Learner(tiny_cfg("skill_critic", hl_warmup_steps=40, learning_starts=8, ll_policy_delay_steps=40),
+                      env.spec, sm)
+    policy0, critic0 = _params(learner.ll.policy), _params(learner.ll.critic)
+    alpha0 = learner.ll.log_alpha.detach().clone()
+    _collect(learner, env, 60)
+    n_hl, n_ll = learner.updates_due(79)  # the last step of the delay
+    learner.update(n_hl, n_ll)
+    assert learner.ll.updates > 0 and learner.in_ll_policy_delay(79) and not learner.in_ll_policy_delay(80)
+    assert all(torch.equal(a, b) for a, b in zip(policy0, _params(learner.ll.policy)))
+    assert torch.equal(alpha0, learner.ll.log_alpha.detach())
+    assert not all(torch.equal(a, b) for a, b in zip(critic0, _params(learner.ll.critic)))
+    n_hl, n_ll = learner.updates_due(90)
+    learner.update(n_hl, n_ll)
+    assert not all(torch.equal(a, b) for a, b in zip(policy0, _params(learner.ll.policy)))
+    assert not torch.equal(alpha0, learner.ll.log_alpha.detach())
+    # without a delay the first LL update already moves the policy
+    plain = Learner(tiny_cfg("skill_critic", hl_warmup_steps=40, learning_starts=8), env.spec, sm)
+    p0 = _params(plain.ll.policy)
+    _collect(plain, env, 50)
+    assert plain.ll.updates > 0
+    assert not all(torch.equal(a, b) for a, b in zip(p0, _params(plain.ll.policy)))
+
+
 def test_skill_critic_warmup_is_spirl_bit_for_bit():
     """Alg. 1 lines 1-13: during the HL warm-up Skill-Critic is SPiRL (the LL at the decoder mean, the same
     HL updates), so with one seed both collect the same data and learn the same HL, to the last bit. The

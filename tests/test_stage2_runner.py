@@ -162,3 +162,90 @@ def test_acting_policies_change_only_at_sync_points(tmp_path):
         acting = safe_torch_load(tmp_path / str(steps) / "checkpoint.pt")["acting_agent"]["hl"]
         assert not all(torch.equal(learned[k], initial[k]) for k in initial)  # the HL has trained
         _assert_same(acting, learned if synced else initial)
+
+
+def test_a_fork_at_the_warmup_checkpoint_continues_its_source_bit_for_bit(tmp_path):
+    """warmup_checkpoint keeps the state at the end of the HL warm-up; a fork there with the source's own
+    configuration is the source itself (the LL learner, rebuilt from the same seed, was untouched)."""
+    from skill_critic_ros.core.runner import WARMUP_CHECKPOINT_NAME, fork_state
+
+    sm = tiny_skill_model(ToyPointEnv().spec, H=H)
+    common = dict(hl_warmup_steps=40, learning_starts=8, eval_interval=50, log_interval=10, total_steps=110)
+    src = _run(tiny_cfg("skill_critic", run_dir=str(tmp_path / "src"), warmup_checkpoint=True, **common), sm)
+    warm = safe_torch_load(tmp_path / "src" / WARMUP_CHECKPOINT_NAME)
+    assert warm["env_steps"] == 40 and warm["learner"]["ll"]["updates"] == 0 and warm["learner"]["hl"]["updates"] > 0
+    cfg = tiny_cfg("skill_critic", run_dir=str(tmp_path / "fork"), resume=True, **common)
+    (tmp_path / "fork").mkdir()
+    torch.save(fork_state(warm, cfg, ToyPointEnv().spec, sm), tmp_path / "fork" / "checkpoint.pt")
+    fork = _run(cfg, sm)
+    a, b = src["learner"].state_dict(), fork["learner"].state_dict()
+    ca, cb = a.pop("config"), b.pop("config")
+    assert {k for k in ca if ca[k] != cb[k]} == {"run_dir", "resume", "warmup_checkpoint"}
+    _assert_same(a, b)
+    # other algorithms and runs without the flag keep no warm-up checkpoint
+    _run(tiny_cfg("skill_critic", run_dir=str(tmp_path / "plain"), **common), sm)
+    _run(tiny_cfg("reskill", run_dir=str(tmp_path / "reskill"), warmup_checkpoint=True, **common), sm)
+    assert not (tmp_path / "plain" / WARMUP_CHECKPOINT_NAME).exists()
+    assert not (tmp_path / "reskill" / WARMUP_CHECKPOINT_NAME).exists()
+
+
+def test_a_fork_rebuilds_the_ll_from_its_configuration_and_refuses_other_changes(tmp_path):
+    from skill_critic_ros.core.runner import WARMUP_CHECKPOINT_NAME, fork_state
+
+    spec = ToyPointEnv().spec
+    sm = tiny_skill_model(spec, H=H)
+    common = dict(hl_warmup_steps=40, learning_starts=8, eval_interval=50, log_interval=10, total_steps=60)
+    _run(tiny_cfg("skill_critic", run_dir=str(tmp_path / "src"), warmup_checkpoint=True, **common), sm)
+    warm = safe_torch_load(tmp_path / "src" / WARMUP_CHECKPOINT_NAME)
+    cfg = tiny_cfg("skill_critic", run_dir=str(tmp_path / "fork"), resume=True, delta_a=1.0, log_sigma_a=-2.0,
+                   ll_policy_delay_steps=10, **common)
+    state = fork_state(warm, cfg, spec, sm)
+    assert state["config"]["delta_a"] == 1.0 and state["learner"]["config"]["log_sigma_a"] == -2.0
+    for agent in (state["learner"]["agent"], state["acting_agent"]):  # the LL policy: log std = new sigma_a
+        assert torch.all(agent["ll"]["ll.log_std_head.bias"] == -2.0) and bool(agent["ll"]["ll_finetune"])
+    assert torch.all(warm["learner"]["agent"]["ll"]["ll.log_std_head.bias"] == -3.0)
+    _assert_same(state["learner"]["hl"], warm["learner"]["hl"])
+    _assert_same(state["learner"]["replay_ll"], warm["learner"]["replay_ll"])
+    (tmp_path / "fork").mkdir()
+    torch.save(state, tmp_path / "fork" / "checkpoint.pt")
+    out = _run(cfg, sm)
+    assert out["learner"].ll.delta_a == 1.0 and out["env_steps"] == 60 and out["learner"].ll.updates > 0
+    with pytest.raises(CheckpointMismatchError, match="gamma_z"):  # acts during the warm-up: not forkable
+        fork_state(warm, tiny_cfg("skill_critic", gamma_z=0.9, **common), spec, sm)
+    with pytest.raises(CheckpointMismatchError, match="only skill_critic"):
+        fork_state(warm, tiny_cfg("reskill", **common), spec, sm)
+    late = safe_torch_load(tmp_path / "src" / "checkpoint.pt")  # step 60: past the warm-up
+    with pytest.raises(CheckpointMismatchError, match="end of the HL warm-up"):
+        fork_state(late, tiny_cfg("skill_critic", **common), spec, sm)
+
+
+def test_train_main_fork_from_starts_at_the_source_then_resumes_its_own_checkpoint(tmp_path, capsys):
+    import csv as _csv
+
+    from sim_bridge.registry import make_env
+    from skill_critic_ros.train_main import main
+
+    spec = make_env("diagonal_maze").spec
+    ckpt = tmp_path / "skills.pt"
+    save_skill_checkpoint(ckpt, tiny_skill_model(spec, H=H), {"env_spec": spec.to_dict()})
+    args = ["--params-file", "params/tasks/diagonal_maze.yaml", "--set", f"skill_checkpoint={ckpt}",
+            "--set", "total_steps=60", "--set", "max_episode_steps=30", "--set", "hl_warmup_steps=20",
+            "--set", "learning_starts=10", "--set", "batch_size_hl=8", "--set", "batch_size_ll=8",
+            "--set", "critic_hidden=[16, 16]", "--set", "eval_episodes=1", "--set", "log_interval=10",
+            "--set", "tensorboard=false", "--set", "progress_interval_s=0", "--set", "resume=true"]
+    assert main(args + ["--set", f"run_dir={tmp_path}/src", "--set", "warmup_checkpoint=true"]) == 0
+    warm = tmp_path / "src" / "checkpoint_warmup.pt"
+    fork_args = args + ["--set", f"run_dir={tmp_path}/fork", "--set", "delta_a=2.0", "--fork-from", str(warm)]
+    capsys.readouterr()
+    assert main(fork_args) == 0
+    err = capsys.readouterr().err
+    assert f"forked from {warm} at env step 20" in err and "resuming at step 20" in err
+    with open(tmp_path / "fork" / "metrics.csv") as f:
+        steps = [int(float(r["step"])) for r in _csv.DictReader(f)]
+    assert steps[0] == 10 and steps[-1] == 60 and steps == sorted(steps)  # the source's warm-up rows, then its own
+    assert safe_torch_load(tmp_path / "fork" / "checkpoint.pt")["config"]["delta_a"] == 2.0
+    # invoked again: the run continues its own checkpoint (no new fork)
+    assert main([*fork_args[:-2], "--set", "total_steps=70", *fork_args[-2:]]) == 0
+    assert "forked" not in capsys.readouterr().err
+    assert main(args + ["--set", f"run_dir={tmp_path}/bad", "--set", "gamma_z=0.5", "--fork-from", str(warm)]) == 2
+    assert "gamma_z" in capsys.readouterr().err

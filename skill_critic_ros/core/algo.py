@@ -61,6 +61,7 @@ TRAINER_SCHEMA: tuple[Param, ...] = (
     # --- schedule ----------------------------------------------------------------------------------
     Param("total_steps", int, "environment steps to train for", 1, 10**10),
     Param("hl_warmup_steps", int, "N_HL-warm-up: env steps with the LL frozen at the decoder mean (skill_critic, reskill)", 0, 10**10),
+    Param("ll_policy_delay_steps", int, "skill_critic: env steps after the warm-up in which only Q^a learns (LL policy and alpha_a held); 0 = Alg. 1", 0, 10**10),
     Param("learning_starts", int, "env steps collected before the first gradient update", 0, 10**10),
     Param("hl_updates_per_skill", float, "HL gradient updates per H env steps", 0.0, 1000.0),
     Param("ll_updates_per_step", float, "LL (or flat SAC) gradient updates per env step", 0.0, 1000.0),
@@ -97,6 +98,7 @@ TRAINER_SCHEMA: tuple[Param, ...] = (
     Param("eval_episodes", int, "deterministic evaluation episodes per evaluation", 0, 10000),
     Param("checkpoint_interval", int, "env steps between checkpoints (0 = only at the end)", 0, 10**10),
     Param("checkpoint_replay", bool, "store the replay buffers in checkpoints (exact resume)"),
+    Param("warmup_checkpoint", bool, "skill_critic: also keep <run_dir>/checkpoint_warmup.pt, written when the HL warm-up ends (a fork point: train_main --fork-from)"),
     Param("log_interval", int, "env steps between training-metric log rows", 1, 10**10),
     Param("progress_interval_s", float, "seconds between progress lines (0 = none)", 0.0, 1e6),
     Param("tensorboard", bool, "write TensorBoard event files next to metrics.csv"),
@@ -121,6 +123,7 @@ class AlgoConfig:
     max_episode_steps: int
     total_steps: int
     hl_warmup_steps: int
+    ll_policy_delay_steps: int
     learning_starts: int
     hl_updates_per_skill: float
     ll_updates_per_step: float
@@ -154,6 +157,7 @@ class AlgoConfig:
     eval_episodes: int
     checkpoint_interval: int
     checkpoint_replay: bool
+    warmup_checkpoint: bool
     log_interval: int
     progress_interval_s: float
     tensorboard: bool
@@ -526,6 +530,12 @@ class Learner:
         """True during the HL warm-up of skill_critic / reskill (LL frozen at the decoder mean)."""
         return self.cfg.has_warmup and env_steps < self.cfg.hl_warmup_steps
 
+    def in_ll_policy_delay(self, env_steps: int) -> bool:
+        """True while skill_critic's LL updates train Q^a alone: the ``ll_policy_delay_steps`` env steps
+        after the warm-up (the steps until ``updates_due`` last set ``env_steps``, in the update)."""
+        cfg = self.cfg
+        return cfg.algo == "skill_critic" and env_steps < cfg.hl_warmup_steps + cfg.ll_policy_delay_steps
+
     def next_policy_sync(self, env_steps: int) -> int:
         """The first env-step count > ``env_steps`` at which the acting policies load the learner's weights.
 
@@ -569,9 +579,13 @@ class Learner:
             raise ValueError(f"algo {self.cfg.algo!r} has no trainable low level")
         for _ in range(int(n_hl)):
             metrics.update(self.hl.update(self.replay_hl.sample(self.cfg.batch_size_hl)))
+        train_policy = not self.in_ll_policy_delay(self.env_steps)
         for _ in range(int(n_ll)):
             batch = self.replay_ll.sample(self.cfg.batch_size_ll)
-            metrics.update(self.ll.update(batch, self.hl) if isinstance(self.ll, LowLevel) else self.ll.update(batch))
+            if isinstance(self.ll, LowLevel):
+                metrics.update(self.ll.update(batch, self.hl, train_policy))
+            else:
+                metrics.update(self.ll.update(batch))
         out = {k: float(v) for k, v in metrics.items()}
         for name, part in (("hl", self.hl), ("ll", self.ll)):
             if part is not None:

@@ -195,9 +195,14 @@ class SoftActorCritic:
         """exp(log alpha), detached: the temperature used by targets and policy losses."""
         return self.log_alpha.detach().exp()
 
-    def optimise(self, critic_loss: torch.Tensor, policy_loss: torch.Tensor, alpha_loss: torch.Tensor) -> None:
-        """Joint step of critic, policy and temperature, then the Polyak update of the target critic."""
-        joint_step(critic_loss + policy_loss + alpha_loss, (self.opt_critic, self.opt_policy, self.opt_alpha))
+    def optimise(self, critic_loss: torch.Tensor, policy_loss: torch.Tensor, alpha_loss: torch.Tensor,
+                 critic_only: bool = False) -> None:
+        """Joint step of critic, policy and temperature (only the critic if ``critic_only``: policy and
+        temperature keep their values and optimiser states), then the Polyak update of the target critic."""
+        if critic_only:
+            joint_step(critic_loss, (self.opt_critic,))
+        else:
+            joint_step(critic_loss + policy_loss + alpha_loss, (self.opt_critic, self.opt_policy, self.opt_alpha))
         polyak_update_(self.critic_target, self.critic, self.tau)
         self.updates += 1
 

@@ -169,8 +169,12 @@ class LowLevel(SoftActorCritic):
         y = qa_target(reward, term, self.gamma, beta, (min_qa_next, alpha_a, div_next), arrival)
         return y, beta
 
-    def update(self, batch: dict[str, torch.Tensor], hl: "HighLevel | None") -> dict[str, torch.Tensor]:
-        """One LL gradient step (Alg. 2 lines 3-11) on a batch of LL transitions; detached metrics."""
+    def update(self, batch: dict[str, torch.Tensor], hl: "HighLevel | None", train_policy: bool = True
+               ) -> dict[str, torch.Tensor]:
+        """One LL gradient step (Alg. 2 lines 3-11) on a batch of LL transitions; detached metrics.
+
+        ``train_policy=False`` steps the critic alone (lines 3-6, 9, 11): the ``ll_policy_delay_steps``
+        diagnostic, in which pi_a and alpha_a stay as they are while Q^a fits its targets."""
         obs, z, k, action = batch["obs"], batch["z"], batch["k"], batch["action"]
         alpha = self.alpha
         y, beta = self.target(batch, hl)
@@ -183,7 +187,7 @@ class LowLevel(SoftActorCritic):
         policy_loss = ll_policy_loss(self.critic.min_q(obs, z, oh, a_pi, detach_params=True), alpha, div)
         alpha_loss = temperature_loss(self.log_alpha, div.detach(), self.delta_a)
 
-        self.optimise(critic_loss, policy_loss, alpha_loss)
+        self.optimise(critic_loss, policy_loss, alpha_loss, critic_only=not train_policy)
         return {
             "ll/critic_loss": critic_loss.detach(),
             "ll/policy_loss": policy_loss.detach(),

@@ -20,10 +20,18 @@ are deterministic given both -- and the re-simulated observation must equal the 
 Training N steps in one go or N/2 + resume + N/2 therefore gives identical parameters
 (tests/test_stage2_runner.py). Evaluation uses its own environment instance and deterministic
 policies, so it consumes no training randomness.
+
+Forks (``fork_run``): with ``warmup_checkpoint`` a skill_critic run also keeps the checkpoint of the
+step its HL warm-up ends. Another run -- same warm-up, other LL settings (``FORKABLE_CHANGES``) -- can
+start there: the LL learner, untouched until then, is rebuilt from the new configuration and everything
+else (HL, replay, RNGs, the episode in progress) continues. The paper's ablations are such forks: "all
+methods use N_HL-warm-up = 1M, then are trained via Skill-Critic with the specified hyperparameter".
+A fork with the source's own configuration continues it bit for bit (tests/test_stage2_runner.py).
 """
 from __future__ import annotations
 
 import math
+import shutil
 import sys
 import time
 from dataclasses import dataclass, field
@@ -39,12 +47,20 @@ from skill_critic_ros.core.io import CheckpointError, CheckpointMismatchError, a
 from skill_critic_ros.core.logger import MetricLogger
 
 CHECKPOINT_NAME = "checkpoint.pt"
+WARMUP_CHECKPOINT_NAME = "checkpoint_warmup.pt"
 RUN_FORMAT = "skill_critic_ros.stage2_run/1"
 # Parameters a resumed run may change; any other difference to the checkpoint's config is refused.
 RESUMABLE_CHANGES = frozenset({
     "total_steps", "resume", "eval_interval", "eval_episodes", "checkpoint_interval", "checkpoint_replay",
     "log_interval", "progress_interval_s", "tensorboard", "num_threads", "run_dir",
     "join_timeout", "metrics_period",  # trainer node only: no effect on learning
+    "warmup_checkpoint",
+})
+# Parameters a fork at the end of the warm-up may change as well: they act on the LL learner only, which
+# does nothing during the warm-up and is rebuilt at the fork (fork_run).
+FORKABLE_CHANGES = frozenset({
+    "delta_a", "log_sigma_a", "alpha_a_init", "qa_target", "ll_prior", "arrival_regulariser",
+    "target_entropy_per_dim", "ll_updates_per_step", "batch_size_ll", "ll_policy_delay_steps",
 })
 
 
@@ -246,6 +262,65 @@ def check_resumable(saved: dict, cfg: AlgoConfig) -> None:
         raise CheckpointMismatchError(f"cannot resume with a different configuration ({text})")
 
 
+def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model) -> dict:
+    """A checkpoint that continues ``source`` under ``cfg``: the LL learner and LL policies rebuilt from
+    ``cfg``, all else kept. ``source``: a skill_critic checkpoint of the runner or the trainer node taken
+    at the end of its HL warm-up (``warmup_checkpoint``); the result keeps its format.
+
+    Refused (CheckpointMismatchError) unless both runs are skill_critic, the source stands exactly at the
+    end of its warm-up with no LL update made, and the configurations differ only in RESUMABLE_CHANGES
+    and FORKABLE_CHANGES.
+    """
+    if not {"config", "env_steps", "learner"} <= set(source):
+        raise CheckpointError(f"not a Stage 2 checkpoint (format {source.get('format')!r})")
+    saved = source["config"]
+    if cfg.algo != "skill_critic" or saved.get("algo") != "skill_critic":
+        raise CheckpointMismatchError(f"only skill_critic runs fork (source {saved.get('algo')!r}, this run {cfg.algo!r})")
+    steps = int(source["env_steps"])
+    if steps != int(saved["hl_warmup_steps"]) or source["learner"]["ll"]["updates"] != 0:
+        raise CheckpointMismatchError(
+            f"a fork starts at the end of the HL warm-up: this checkpoint is at env step {steps} with "
+            f"{source['learner']['ll']['updates']} LL updates, its warm-up ends at {saved['hl_warmup_steps']}")
+    now = cfg.to_dict()
+    allowed = RESUMABLE_CHANGES | FORKABLE_CHANGES
+    diff = sorted(k for k in now if k not in allowed and saved.get(k) != now[k])
+    if diff:
+        text = ", ".join(f"{k}: source {saved.get(k)!r} vs now {now[k]!r}" for k in diff)
+        raise CheckpointMismatchError(f"a fork may change only {sorted(FORKABLE_CHANGES)} ({text})")
+    # seeded like the source, so with unchanged settings its LL is the source's, bit for bit
+    fresh = Learner(cfg, spec, skill_model).state_dict(include_replay=False)
+    state = dict(source, config=now)
+    learner = dict(source["learner"], config=now, ll=fresh["ll"])
+    learner["agent"] = dict(learner["agent"])
+    agents = [learner["agent"]]
+    if "acting_agent" in source:  # the runner's; the trainer node's checkpoints hold the learner's only
+        state["acting_agent"] = dict(source["acting_agent"])
+        agents.append(state["acting_agent"])
+    for agent in agents:  # the fresh LL policy, the source's warm-up flag
+        agent["ll"] = {**fresh["agent"]["ll"], "ll_finetune": agent["ll"]["ll_finetune"]}
+    state["learner"] = learner
+    return state
+
+
+def fork_run(source_path: str | Path, cfg: AlgoConfig, write: Callable[[str], None] = _stderr) -> Path:
+    """Write ``<run_dir>/checkpoint.pt`` for a run that starts at the warm-up checkpoint ``source_path``
+    (fork_state), with the source's metrics.csv rows up to the fork (not its TensorBoard events);
+    ``run_training`` with ``resume=true`` then continues it. Returns the checkpoint path."""
+    source_path = Path(source_path)
+    source = safe_torch_load(source_path)
+    env = make_task_env(cfg)
+    state = fork_state(source, cfg, env.spec, load_skill_model(cfg, env.spec))
+    run_dir = Path(cfg.path("run_dir"))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    ckpt = run_dir / CHECKPOINT_NAME
+    atomic_torch_save(state, ckpt)
+    src_csv, dst_csv = source_path.parent / "metrics.csv", run_dir / "metrics.csv"
+    if src_csv.is_file() and src_csv.resolve() != dst_csv.resolve():
+        shutil.copyfile(src_csv, dst_csv)  # run_training's resume drops the rows after the fork
+    write(f"[{cfg.algo} {cfg.task}] forked from {source_path} at env step {state['env_steps']}")
+    return ckpt
+
+
 def run_training(
     cfg: AlgoConfig,
     env=None,
@@ -310,7 +385,7 @@ def run_training(
     progress = Progress(cfg, env_steps, total_updates(), write)
     log_rates = RateMeter(env_steps, total_updates())  # the rates written to the metrics
 
-    def save_checkpoint() -> None:
+    def save_checkpoint(path: Path = ckpt_path) -> None:
         atomic_torch_save(
             {
                 "format": RUN_FORMAT,
@@ -321,7 +396,7 @@ def run_training(
                 "assembler": assembler.state_dict(),
                 "collector": collector.state_dict(),
             },
-            ckpt_path,
+            path,
         )
 
     def run_eval() -> dict[str, float]:
@@ -371,6 +446,8 @@ def run_training(
             last_eval = run_eval()
         if cfg.checkpoint_interval and env_steps % cfg.checkpoint_interval == 0:
             save_checkpoint()
+        if cfg.warmup_checkpoint and cfg.algo == "skill_critic" and env_steps == cfg.hl_warmup_steps:
+            save_checkpoint(run_dir / WARMUP_CHECKPOINT_NAME)  # the fork point (fork_run)
         progress.maybe_report(env_steps, total_updates())
 
     if not (cfg.eval_interval and env_steps % cfg.eval_interval == 0):

@@ -71,6 +71,7 @@ from skill_critic_ros.core.logger import MetricLogger
 from skill_critic_ros.core.runner import (
     CHECKPOINT_NAME,
     RUN_FORMAT,
+    WARMUP_CHECKPOINT_NAME,
     EpisodeStats,
     Progress,
     RateMeter,
@@ -351,6 +352,8 @@ class Trainer(ParamNode):
             self._evaluate()
         if crossed(prev, n, cfg.checkpoint_interval):
             self._save_checkpoint()
+        if cfg.warmup_checkpoint and cfg.algo == "skill_critic" and prev < cfg.hl_warmup_steps <= n:
+            self._save_checkpoint(self.run_dir / WARMUP_CHECKPOINT_NAME)  # the fork point (runner.fork_state)
         self.progress.maybe_report(n, self._total_updates())
         if n >= cfg.total_steps:
             self._finish()
@@ -410,7 +413,7 @@ class Trainer(ParamNode):
         self.progress.last_eval = self.last_eval["eval/success"]
         self.metrics_log.log(self.env_steps, self.last_eval)
 
-    def _save_checkpoint(self) -> None:
+    def _save_checkpoint(self, path: Path | None = None) -> None:
         atomic_torch_save({
             "format": NODE_FORMAT,
             "config": self.cfg.to_dict(),
@@ -418,7 +421,7 @@ class Trainer(ParamNode):
             "weights_version": self.version,
             "learner": self.learner.state_dict(include_replay=self.cfg.checkpoint_replay),
             "assembler": self.assembler.state_dict(),
-        }, self.ckpt_path)
+        }, self.ckpt_path if path is None else path)
 
     def _finish(self) -> None:
         """total_steps reached: final evaluation and checkpoint, then the node exits (0)."""
