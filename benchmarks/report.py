@@ -324,7 +324,7 @@ def final_policy_trajectory(run_dir: Path) -> tuple[np.ndarray, float]:
 
     torch.set_num_threads(1)
     state = safe_torch_load(Path(run_dir) / "checkpoint.pt")
-    cfg = AlgoConfig.from_params(state["config"])
+    cfg = AlgoConfig.from_saved(state["config"])
     env = make_task_env(cfg)
     agent = Agent.build(cfg, env.spec, load_skill_model(cfg, env.spec), cfg.seed)
     agent.load_state_dict(state["learner"]["agent"])  # the learner's newest weights, as evaluate() uses

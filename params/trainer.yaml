@@ -55,6 +55,8 @@ trainer:
     qa_target: skill_critic           # independent = eq. Qatau for every step (ablation)
     ll_prior: action_prior            # uniform = SAC entropy instead of the KL to the action prior
     arrival_regulariser: hl           # eq. Qat as printed (alpha_z KL_z); ll = reference code (alpha_a KL_a)
+    max_step_reward: 0.0              # > 0: clip Bellman targets at the largest achievable return (a diagnostic,
+                                      # not in the paper; the mazes pay at most 1 per step)
     target_entropy_per_dim: -1.0      # SAC's -|A| (sac, bc_sac, reskill residual, ll_prior=uniform)
     reskill_residual_weight: 0.2
     bc_steps: 5000                    # bc_sac: behaviour cloning before SAC (~3 ms a step: ~15 s here)

@@ -155,3 +155,35 @@ def test_truncation_bootstraps_and_termination_does_not():
     batch["terminated"] = batch["terminated"].float()
     y, _ = learner.ll.target(batch, learner.hl)
     assert y.tolist() == pytest.approx([1 + GAMMA * (C_A - ALPHA_A * KL_A), 1.0], rel=1e-5)
+
+
+def test_max_step_reward_clips_every_target_at_the_achievable_return():
+    """max_step_reward (a diagnostic, off by default): no Bellman target exceeds the largest return."""
+    from skill_critic_ros.core.algo import target_bounds
+    from skill_critic_ros.core.targets import clip_target, return_bound
+
+    assert return_bound(1.0, 0.99, 10) == pytest.approx(1000.0) and return_bound(2.0, 0.5) == pytest.approx(4.0)
+    assert return_bound(1.0, 1.0) == math.inf
+    y = torch.tensor([1.0, 5.0, -3.0])
+    assert clip_target(y, 2.0).tolist() == [1.0, 2.0, -3.0] and clip_target(y, None) is y
+    # tiny Q values (C_A = 3, C_Z = 7 from the constant target critics) against bounds of 0.2 per step:
+    # Q^z <= H r / (1 - gamma_z) = 4, Q^a <= max(r / (1 - gamma), r + gamma * 4) = 3.8
+    plain, clipped = _learner(), _learner(max_step_reward=0.2)
+    bz, ba = target_bounds(clipped.cfg, H)
+    assert (bz, ba) == (pytest.approx(4.0), pytest.approx(3.8))
+    assert target_bounds(plain.cfg, H) == (None, None)
+    batch = _ll_batch(K, R, TERM)
+    y_plain, _ = plain.ll.target(batch, plain.hl)
+    y_clip, _ = clipped.ll.target(batch, clipped.hl)
+    assert max(y_plain.tolist()) > ba
+    assert y_clip.tolist() == pytest.approx([min(v, ba) for v in y_plain.tolist()], rel=1e-5)
+    g = np.random.default_rng(2)
+    hl_batch = {"obs": torch.from_numpy(g.uniform(-0.5, 0.5, (8, 6)).astype(np.float32)),
+                "z": torch.zeros(8, NZ), "reward": torch.full((8,), 3.0), "terminated": torch.zeros(8),
+                "next_obs": torch.from_numpy(g.uniform(-0.5, 0.5, (8, 6)).astype(np.float32)),
+                "length": torch.full((8,), H)}
+    # 3 + 0.8 * (7 - 2 KL_z) > 4 unclipped; the clipped learner's critic regresses on exactly 4
+    assert clipped.hl.update(hl_batch)["hl/target"] == pytest.approx(4.0)
+    assert plain.hl.update(hl_batch)["hl/target"] == pytest.approx(3 + GAMMA_Z * (C_Z - ALPHA_Z * KL_Z), rel=1e-5)
+    flat = Learner(tiny_cfg("sac", gamma=0.5, max_step_reward=1.0), toy_spec())
+    assert flat.ll.target_max == pytest.approx(2.0)

@@ -29,3 +29,8 @@ variants:
   # skill_critic_warmup300k_delta_a_1 made as a fork: the two must agree bit for bit.
   - {name: sc_fork_delta_a_1, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_warmup300k,
      set: {hl_warmup_steps: 300000, delta_a: 1.0}}
+  # Control: the LL policy is never trained (Q^a learns, pi_a stays the decoder with sigma_a noise). How
+  # far chance alone -- the LL's exploration noise and what follows from it -- moves the outcome away
+  # from SPiRL's run of the same seed, which continues the same warm-up with the decoder mean.
+  - {name: sc_fork_ll_frozen, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_warmup300k,
+     set: {hl_warmup_steps: 300000, ll_policy_delay_steps: 100000}}

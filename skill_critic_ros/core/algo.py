@@ -38,7 +38,7 @@ from skill_critic_ros.core.ll import LLPolicy, LowLevel, one_hot_k
 from skill_critic_ros.core.objectives import LL_PRIORS
 from skill_critic_ros.core.replay import Field, ReplayBuffer
 from skill_critic_ros.core.reskill import ResidualLearner, ResidualPolicy, reskill_action
-from skill_critic_ros.core.targets import ARRIVAL_REGULARISERS, QA_TARGET_MODES
+from skill_critic_ros.core.targets import ARRIVAL_REGULARISERS, QA_TARGET_MODES, return_bound
 from skill_critic_ros.core.transitions import HLTransition, LLTransition, TransitionAssembler
 
 ALGOS = ("skill_critic", "spirl", "reskill", "sac", "bc_sac")
@@ -88,6 +88,7 @@ TRAINER_SCHEMA: tuple[Param, ...] = (
     Param("qa_target", str, "Q^a target: eq. Qat at skill ends (skill_critic) or eq. Qatau everywhere", choices=QA_TARGET_MODES),
     Param("ll_prior", str, "LL regulariser: KL to the action prior, or entropy (uniform prior)", choices=LL_PRIORS),
     Param("arrival_regulariser", str, "eq. Qat regulariser: alpha_z*KL_z (hl, paper) or alpha_a*KL_a (ll, reference code)", choices=ARRIVAL_REGULARISERS),
+    Param("max_step_reward", float, "largest reward of one env step; > 0 clips every Bellman target at the largest return it allows (a diagnostic against critic overestimation, not in the paper); 0 = off", 0.0, 1e9),
     Param("target_entropy_per_dim", float, "SAC target entropy per action dim (sac, bc_sac, reskill, ll_prior=uniform)", -100.0, 100.0),
     Param("reskill_residual_weight", float, "ReSkill: a = clip(decoder + w * residual)", 0.0, 2.0),
     Param("bc_steps", int, "bc_sac: behaviour-cloning gradient steps before SAC", 0, 10**9),
@@ -106,6 +107,11 @@ TRAINER_SCHEMA: tuple[Param, ...] = (
     Param("join_timeout", float, "trainer node: seconds to wait for the pieces of a tick before dropping it", 0.001, 3600.0),
     Param("metrics_period", float, "trainer node: seconds between counter messages on 'metrics'; 0 = none", 0.0, 3600.0),
 )
+
+
+# Parameters added after checkpoints were first written, with the value that reproduces how those older
+# runs behaved: a saved config without them means that value (AlgoConfig.saved_config).
+ADDED_PARAMS: dict[str, Any] = {"ll_policy_delay_steps": 0, "warmup_checkpoint": False, "max_step_reward": 0.0}
 
 
 @dataclass
@@ -148,6 +154,7 @@ class AlgoConfig:
     qa_target: str
     ll_prior: str
     arrival_regulariser: str
+    max_step_reward: float
     target_entropy_per_dim: float
     reskill_residual_weight: float
     bc_steps: int
@@ -199,6 +206,16 @@ class AlgoConfig:
         if unknown:
             raise ValueError(f"unknown trainer parameters {unknown}")
         return cls(**dict(values))
+
+    @staticmethod
+    def saved_config(saved: Mapping[str, Any]) -> dict:
+        """A checkpoint's config with the parameters it predates (ADDED_PARAMS) filled in."""
+        return {**ADDED_PARAMS, **dict(saved)}
+
+    @classmethod
+    def from_saved(cls, saved: Mapping[str, Any]) -> "AlgoConfig":
+        """The AlgoConfig of a checkpoint's config, also of one written before ADDED_PARAMS existed."""
+        return cls.from_params(cls.saved_config(saved))
 
     @classmethod
     def resolve(cls, files: Sequence[str] = (), overrides: Mapping[str, Any] | None = None) -> "AlgoConfig":
@@ -442,6 +459,23 @@ def hl_fields(obs_dim: int, nz: int) -> dict[str, Field]:
     }
 
 
+def target_bounds(cfg: AlgoConfig, H: int) -> tuple[float | None, float | None]:
+    """(Q^z bound, bound of the LL / flat critic) for ``max_step_reward`` > 0, else (None, None).
+
+    Q^z: H r / (1 - gamma_z) (skills of H steps). Q^a: its targets inside a skill stay below r / (1 - gamma)
+    and upon arrival below r + gamma * (Q^z bound) -- the larger of the two; ReSkill's residual critic uses
+    the in-skill target only and flat SAC has no skills, so r / (1 - gamma) holds for them.
+    """
+    r = cfg.max_step_reward
+    if r <= 0:
+        return None, None
+    bound_z = return_bound(r, cfg.gamma_z, H)
+    bound_step = return_bound(r, cfg.gamma)
+    if cfg.algo == "skill_critic":
+        return bound_z, max(bound_step, r + cfg.gamma * bound_z)
+    return bound_z, bound_step
+
+
 class Learner:
     """Everything that learns: an ``Agent`` plus critics, temperatures, optimisers and replay buffers.
 
@@ -469,13 +503,14 @@ class Learner:
     def _build_parts(self, cfg: AlgoConfig, spec, skill_model) -> None:
         sac_kw = dict(tau=cfg.tau, lr_actor=cfg.lr_actor, lr_critic=cfg.lr_critic, lr_alpha=cfg.lr_alpha)
         target_entropy = cfg.target_entropy_per_dim * spec.act_dim
+        bound_z, bound_a = target_bounds(cfg, self.H)
         lo, hi = spec.obs_low, spec.obs_high
         self.hl: HighLevel | None = None
         self.ll: LowLevel | ResidualLearner | FlatSAC | None = None
         if self.agent.hl is not None:
             self.hl = HighLevel(
                 self.agent.hl, skill_model.prior, lo, hi, self.gen, gamma_z=cfg.gamma_z, delta_z=cfg.delta_z,
-                critic_hidden=cfg.critic_hidden, alpha_init=cfg.alpha_z_init, **sac_kw,
+                critic_hidden=cfg.critic_hidden, alpha_init=cfg.alpha_z_init, target_max=bound_z, **sac_kw,
             )
         if cfg.algo == "skill_critic":
             uniform = cfg.ll_prior == "uniform"
@@ -483,18 +518,18 @@ class Learner:
                 self.agent.ll, skill_model.decoder, self.H, self.nz, lo, hi, self.gen, gamma=cfg.gamma,
                 delta_a=-target_entropy if uniform else cfg.delta_a, log_sigma_a=cfg.log_sigma_a,
                 qa_target_mode=cfg.qa_target, ll_prior=cfg.ll_prior, arrival_regulariser=cfg.arrival_regulariser,
-                critic_hidden=cfg.critic_hidden, alpha_init=cfg.alpha_a_init, **sac_kw,
+                critic_hidden=cfg.critic_hidden, alpha_init=cfg.alpha_a_init, target_max=bound_a, **sac_kw,
             )
         elif cfg.algo == "reskill":
             self.ll = ResidualLearner(
                 self.agent.residual, skill_model.decoder, self.nz, lo, hi, self.gen,
                 weight=cfg.reskill_residual_weight, gamma=cfg.gamma, target_entropy=target_entropy,
-                critic_hidden=cfg.critic_hidden, alpha_init=cfg.alpha_a_init, **sac_kw,
+                critic_hidden=cfg.critic_hidden, alpha_init=cfg.alpha_a_init, target_max=bound_a, **sac_kw,
             )
         elif not cfg.hierarchical:
             self.ll = FlatSAC(
                 self.agent.flat, lo, hi, self.gen, gamma=cfg.gamma, target_entropy=target_entropy,
-                critic_hidden=cfg.critic_hidden, alpha_init=cfg.alpha_a_init, **sac_kw,
+                critic_hidden=cfg.critic_hidden, alpha_init=cfg.alpha_a_init, target_max=bound_a, **sac_kw,
             )
         self.replay_hl = (
             ReplayBuffer(hl_fields(spec.obs_dim, self.nz), cfg.replay_size_hl, seed=cfg.seed * 2 + 14)

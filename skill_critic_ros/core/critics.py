@@ -175,7 +175,9 @@ class SoftActorCritic:
         lr_critic: float,
         lr_alpha: float,
         alpha_init: float,
+        target_max: float | None = None,
     ) -> None:
+        """``target_max``: upper bound of this critic's Bellman targets (targets.clip_target); None = none."""
         if not alpha_init > 0:
             raise ValueError(f"initial temperature must be > 0, got {alpha_init}")
         self.policy = policy
@@ -189,6 +191,7 @@ class SoftActorCritic:
         self.opt_alpha = adam([self.log_alpha], lr_alpha)
         self.frozen: dict[str, nn.Module] = {}
         self.updates = 0
+        self.target_max = None if target_max is None else float(target_max)
 
     @property
     def alpha(self) -> torch.Tensor:

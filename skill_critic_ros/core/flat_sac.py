@@ -17,7 +17,7 @@ from skill_critic_ros.core.critics import SoftActorCritic, TwinQ, adam, twin_q_l
 from skill_critic_ros.core.distributions import clamp_log_std, tanh_gaussian_sample
 from skill_critic_ros.core.nets import FeatureMLP
 from skill_critic_ros.core.objectives import behaviour_cloning_loss, sac_policy_loss, temperature_loss
-from skill_critic_ros.core.targets import sac_q_target
+from skill_critic_ros.core.targets import clip_target, sac_q_target
 
 
 class FlatActor(nn.Module):
@@ -68,6 +68,7 @@ class FlatSAC(SoftActorCritic):
         with torch.no_grad():
             a_next, logp_next = self.policy.sample(next_obs, self.gen)
             y = sac_q_target(reward, term, self.gamma, self.critic_target.min_q(next_obs, a_next), alpha, logp_next)
+            y = clip_target(y, self.target_max)
         q = self.critic(obs, action)
         critic_loss = twin_q_loss(q, y)
 

@@ -23,7 +23,7 @@ from skill_critic_ros.core.critics import SoftActorCritic, TwinQ, twin_q_loss, u
 from skill_critic_ros.core.distributions import clamp_log_std, diag_gaussian_kl, sample_gaussian
 from skill_critic_ros.core.nets import FeatureMLP
 from skill_critic_ros.core.objectives import hl_policy_loss, temperature_loss
-from skill_critic_ros.core.targets import hl_q_target
+from skill_critic_ros.core.targets import clip_target, hl_q_target
 
 
 def squash_skill(u: torch.Tensor, z_bound: float | None) -> torch.Tensor:
@@ -115,7 +115,7 @@ class HighLevel(SoftActorCritic):
         obs, z, reward, next_obs, term = (batch[n] for n in ("obs", "z", "reward", "next_obs", "terminated"))
         alpha = self.alpha
         min_qz_next, kl_next, _ = self.arrival_value(next_obs)
-        y = hl_q_target(reward, term, self.gamma_z, min_qz_next, alpha, kl_next)
+        y = clip_target(hl_q_target(reward, term, self.gamma_z, min_qz_next, alpha, kl_next), self.target_max)
         q = self.critic(obs, z)
         critic_loss = twin_q_loss(q, y)
 

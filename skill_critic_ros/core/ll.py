@@ -31,7 +31,7 @@ from skill_critic_ros.core.critics import SoftActorCritic, TwinQ, twin_q_loss, u
 from skill_critic_ros.core.distributions import clamp_log_std, tanh_gaussian_sample
 from skill_critic_ros.core.nets import FeatureMLP
 from skill_critic_ros.core.objectives import LL_PRIORS, ll_divergence, ll_policy_loss, temperature_loss
-from skill_critic_ros.core.targets import ARRIVAL_REGULARISERS, QA_TARGET_MODES, arrival_mask, qa_target
+from skill_critic_ros.core.targets import ARRIVAL_REGULARISERS, QA_TARGET_MODES, arrival_mask, clip_target, qa_target
 
 if TYPE_CHECKING:
     from skill_critic_ros.core.hl import HighLevel
@@ -166,7 +166,8 @@ class LowLevel(SoftActorCritic):
                 _, logp0, mean0, log_std0 = self.policy.sample(s2, z_new, oh0, self.gen)
                 reg = alpha_a * self.divergence(s2, z_new, oh0, mean0, log_std0, logp0)
             arrival = (min_qz_next, reg)
-        y = qa_target(reward, term, self.gamma, beta, (min_qa_next, alpha_a, div_next), arrival)
+        y = clip_target(qa_target(reward, term, self.gamma, beta, (min_qa_next, alpha_a, div_next), arrival),
+                        self.target_max)
         return y, beta
 
     def update(self, batch: dict[str, torch.Tensor], hl: "HighLevel | None", train_policy: bool = True

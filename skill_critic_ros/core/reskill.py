@@ -20,7 +20,7 @@ from skill_critic_ros.core.distributions import clamp_log_std, tanh_gaussian_sam
 from skill_critic_ros.core.ll import one_hot_k
 from skill_critic_ros.core.nets import FeatureMLP
 from skill_critic_ros.core.objectives import sac_policy_loss, temperature_loss
-from skill_critic_ros.core.targets import sac_q_target
+from skill_critic_ros.core.targets import clip_target, sac_q_target
 
 
 def reskill_action(base_action: torch.Tensor, residual_action: torch.Tensor, weight: float) -> torch.Tensor:
@@ -92,7 +92,7 @@ class ResidualLearner(SoftActorCritic):
             res_next, logp_next = self.policy.sample(next_obs, z, oh_next, self.gen)
             a_next = reskill_action(self.base_action(next_obs, z, oh_next), res_next, self.weight)
             min_q_next = self.critic_target.min_q(next_obs, z, oh_next, a_next)
-            y = sac_q_target(reward, term, self.gamma, min_q_next, alpha, logp_next)
+            y = clip_target(sac_q_target(reward, term, self.gamma, min_q_next, alpha, logp_next), self.target_max)
         oh = one_hot_k(k, self.H)
         q = self.critic(obs, z, oh, action)
         critic_loss = twin_q_loss(q, y)

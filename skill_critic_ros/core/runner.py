@@ -255,7 +255,7 @@ def load_demos(cfg: AlgoConfig):
 
 def check_resumable(saved: dict, cfg: AlgoConfig) -> None:
     """Refuse to resume a checkpoint whose algorithmic configuration differs from ``cfg``."""
-    now = cfg.to_dict()
+    now, saved = cfg.to_dict(), AlgoConfig.saved_config(saved)
     diff = {k: (saved.get(k), now[k]) for k in now if k not in RESUMABLE_CHANGES and saved.get(k) != now[k]}
     if diff:
         text = ", ".join(f"{k}: checkpoint {a!r} vs now {b!r}" for k, (a, b) in sorted(diff.items()))
@@ -273,7 +273,7 @@ def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model) -> dict:
     """
     if not {"config", "env_steps", "learner"} <= set(source):
         raise CheckpointError(f"not a Stage 2 checkpoint (format {source.get('format')!r})")
-    saved = source["config"]
+    saved = AlgoConfig.saved_config(source["config"])
     if cfg.algo != "skill_critic" or saved.get("algo") != "skill_critic":
         raise CheckpointMismatchError(f"only skill_critic runs fork (source {saved.get('algo')!r}, this run {cfg.algo!r})")
     steps = int(source["env_steps"])

@@ -27,6 +27,8 @@ code subtracts alpha_a * KL_a at s' instead (``"ll"``); the caller computes eith
 """
 from __future__ import annotations
 
+import math
+
 import torch
 
 QA_TARGET_MODES = ("skill_critic", "independent")
@@ -114,6 +116,18 @@ def qa_target(
     idx = beta.nonzero().squeeze(-1)
     y_arrival = qa_target_upon_arrival(reward[idx], terminated[idx], gamma, *arrival)
     return y.index_put((idx,), y_arrival)
+
+
+# Not in the paper (the ``max_step_reward`` diagnostic): the largest discounted return of the MDP
+def return_bound(max_step_reward: float, discount: float, steps_per_transition: int = 1) -> float:
+    """sum_t discount^t * n * r_max = n r_max / (1 - discount): no return of transitions that each pay at
+    most ``steps_per_transition`` env steps of ``max_step_reward`` can exceed it (inf for discount 1)."""
+    return math.inf if discount >= 1.0 else steps_per_transition * max_step_reward / (1.0 - discount)
+
+
+def clip_target(y: torch.Tensor, target_max: float | None) -> torch.Tensor:
+    """min(y, target_max): a Bellman target above every achievable return is an overestimate (None: y)."""
+    return y if target_max is None else y.clamp(max=target_max)
 
 
 # SAC (Haarnoja et al. 2018): y = r + gamma E[min Q(s',a') - alpha log pi(a'|s')]
