@@ -249,3 +249,25 @@ def test_train_main_fork_from_starts_at_the_source_then_resumes_its_own_checkpoi
     assert "forked" not in capsys.readouterr().err
     assert main(args + ["--set", f"run_dir={tmp_path}/bad", "--set", "gamma_z=0.5", "--fork-from", str(warm)]) == 2
     assert "gamma_z" in capsys.readouterr().err
+
+
+def test_checkpoints_written_before_a_parameter_existed_still_resume(tmp_path):
+    """A saved config without the ADDED_PARAMS means their neutral values: such runs resume, and their
+    config loads (report.py rebuilds final policies from it)."""
+    from skill_critic_ros.core.algo import ADDED_PARAMS, AlgoConfig
+
+    sm = tiny_skill_model(ToyPointEnv().spec, H=H)
+    base = dict(total_steps=50, run_dir=str(tmp_path / "r"), hl_warmup_steps=20)
+    _run(tiny_cfg("skill_critic", **base), sm)
+    path = tmp_path / "r" / "checkpoint.pt"
+    state = safe_torch_load(path)
+    for name in ADDED_PARAMS:
+        del state["config"][name]
+    torch.save(state, path)
+    assert AlgoConfig.from_saved(state["config"]).max_step_reward == 0.0
+    with pytest.raises(TypeError):
+        AlgoConfig.from_params(state["config"])
+    out = _run(tiny_cfg("skill_critic", **dict(base, total_steps=70, resume=True)), sm)
+    assert out["env_steps"] == 70
+    with pytest.raises(CheckpointMismatchError, match="max_step_reward"):  # a real change is still refused
+        _run(tiny_cfg("skill_critic", **dict(base, total_steps=90, resume=True, max_step_reward=1.0)), sm)
