@@ -311,6 +311,25 @@ def test_fork_variants_start_at_their_sources_warmup_checkpoint(tiny):
     assert any(v.fork_from for v in fork_exp.variants)
 
 
+def test_critic_check_compares_q_with_the_returns_that_followed(tiny, capsys):
+    from benchmarks import critic_check
+
+    obs = np.array([[0.0], [1.0], [2.0], [5.0], [6.0]])
+    nxt = np.array([[1.0], [2.0], [3.0], [6.0], [7.0]])  # rows 0-2 one episode, rows 3-4 the next
+    ends = critic_check.episode_ends(obs, nxt)
+    assert ends.tolist() == [False, False, True, False, True]
+    g = critic_check.returns_within_episode(np.array([1.0, 0.0, 2.0, 0.0, 4.0]), ends, 0.5)
+    assert g.tolist() == pytest.approx([1 + 0.25 * 2, 1.0, 2.0, 2.0, 4.0])
+    run = tiny["runs"]["skill_critic"]
+    r = critic_check.check_run(run, last=20, max_step_reward=1.0)  # 300 env steps: 30 skills
+    assert r["algo"] == "skill_critic" and r["env_steps"] == 300 and r["last"] == 20 and r["n"] == 30
+    assert r["bound"] == pytest.approx(10 / (1 - 0.99)) and np.isfinite(r["q"]) and r["g"] >= 0
+    assert critic_check.main([str(run), "--last", "20"]) == 0
+    assert "| skill_critic_s0 | skill_critic | 0 | 300 |" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="no HL replay"):
+        critic_check.check_run(tiny["runs"]["sac"], last=10, max_step_reward=1.0)
+
+
 def test_diagonal_share_separates_right_angles_from_diagonal_motion():
     t = np.linspace(0.0, 1.0, 101)[:, None]
     diagonal = np.hstack([t, t]) * 5.0  # 45 degrees: every window is diagonal

@@ -1,0 +1,108 @@
+"""Does the HL critic believe what its own data shows? A check of finished Stage 2 runs (issue 6).
+
+    .venv/bin/python benchmarks/critic_check.py runs/experiments/main/long/diagonal_maze/spirl_s2 ...
+
+For each run (a run directory, or its ``checkpoint.pt``, saved with its replay buffers) it takes the
+newest ``--last`` HL transitions of the replay buffer, i.e. the skills of the last episodes, and prints
+one table row:
+
+- how many HL transitions of the whole buffer, and of the newest ones, carry any reward;
+- Q^z(s, z) of the final critic (the min of the twins) on those states and the skills taken there;
+- the discounted return that actually followed them within their episode
+  (sum_j gamma_z^j R_{t+j}, no bootstrap past the episode's end, so a lower bound of the true value);
+- the largest return any policy could reach, H * max_step_reward / (1 - gamma_z) (``--max-step-reward``,
+  1 for the mazes);
+- alpha_z and the HL policy's KL to the skill prior on those states.
+
+A critic far above the returns that followed, or above the largest possible return, overestimates.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+
+def episode_ends(obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
+    """True where a transition ends its episode's chain in the buffer: the next row does not continue from
+    its next state (the last row always ends one)."""
+    ends = np.ones(len(obs), bool)
+    ends[:-1] = np.any(next_obs[:-1] != obs[1:], axis=1)
+    return ends
+
+
+def returns_within_episode(reward: np.ndarray, ends: np.ndarray, gamma: float) -> np.ndarray:
+    """G_t = R_t + gamma G_{t+1}, restarting after every episode end (no bootstrap)."""
+    out = np.zeros(len(reward))
+    acc = 0.0
+    for i in range(len(reward) - 1, -1, -1):
+        acc = reward[i] + (0.0 if ends[i] else gamma * acc)
+        out[i] = acc
+    return out
+
+
+def check_run(path: Path, last: int, max_step_reward: float) -> dict:
+    from skill_critic_ros.core.algo import AlgoConfig, Learner
+    from skill_critic_ros.core.distributions import diag_gaussian_kl
+    from skill_critic_ros.core.io import safe_torch_load
+    from skill_critic_ros.core.runner import CHECKPOINT_NAME, load_skill_model, make_task_env
+    from skill_critic_ros.core.targets import return_bound
+
+    ckpt = path / CHECKPOINT_NAME if path.is_dir() else path
+    state = safe_torch_load(ckpt)
+    cfg = AlgoConfig.from_saved(state["config"])
+    rep = state["learner"].get("replay_hl")
+    if rep is None or not rep.get("has_contents"):
+        raise ValueError(f"{ckpt}: no HL replay contents (a hierarchical run with checkpoint_replay: true)")
+    if rep["total_added"] != rep["size"]:
+        raise ValueError(f"{ckpt}: the HL replay has wrapped; its rows are no longer in insertion order")
+    d = rep["data"]
+    n = rep["size"]
+    reward = d["reward"].numpy()
+    ends = episode_ends(d["obs"].numpy(), d["next_obs"].numpy())
+    g = returns_within_episode(reward, ends, cfg.gamma_z)
+    env = make_task_env(cfg)
+    learner = Learner(cfg, env.spec, load_skill_model(cfg, env.spec))
+    learner.load_state_dict(state["learner"])
+    hl = learner.hl
+    sl = slice(max(0, n - last), n)
+    with torch.no_grad():
+        q = hl.critic.min_q(d["obs"][sl], d["z"][sl]).numpy()
+        _, mu, log_std = hl.policy.sample(d["obs"][sl], None, deterministic=True)
+        kl = diag_gaussian_kl(mu, log_std, *hl.prior_dist(d["obs"][sl])).numpy()
+    H = learner.H
+    return {
+        "run": str(path), "algo": cfg.algo, "seed": cfg.seed, "env_steps": int(state["env_steps"]), "n": n,
+        "rewarded": int((reward > 0).sum()), "last": sl.stop - sl.start, "rewarded_last": int((reward[sl] > 0).sum()),
+        "q": float(q.mean()), "g": float(g[sl].mean()), "bound": return_bound(max_step_reward, cfg.gamma_z, H),
+        "alpha_z": float(hl.alpha), "kl_z": float(kl.mean()),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", nargs="+", type=Path, help="run directories or checkpoint.pt files")
+    ap.add_argument("--last", type=int, default=2000, help="the newest HL transitions to check (default 2000)")
+    ap.add_argument("--max-step-reward", type=float, default=1.0, help="largest reward of one env step")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    print("| run | algo | seed | env steps | rewarded HL transitions (all) | rewarded (newest) | "
+          "Q^z on the newest (mean) | return that followed (mean) | largest possible return | alpha_z / KL_z |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for path in args.runs:
+        r = check_run(path, args.last, args.max_step_reward)
+        print(f"| {Path(r['run']).name} | {r['algo']} | {r['seed']} | {r['env_steps']} | {r['rewarded']} of {r['n']} | "
+              f"{r['rewarded_last']} of {r['last']} | {r['q']:.0f} | {r['g']:.1f} | {r['bound']:.0f} | "
+              f"{r['alpha_z']:.3g} / {r['kl_z']:.1f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
