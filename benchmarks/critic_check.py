@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---|---|---|---|---|---|---|---|---|")
     for path in args.runs:
         r = check_run(path, args.last, args.max_step_reward)
-        print(f"| {Path(r['run']).name} | {r['algo']} | {r['seed']} | {r['env_steps']} | {r['rewarded']} of {r['n']} | "
+        print(f"| {r['run']} | {r['algo']} | {r['seed']} | {r['env_steps']} | {r['rewarded']} of {r['n']} | "
               f"{r['rewarded_last']} of {r['last']} | {r['q']:.0f} | {r['g']:.1f} | {r['bound']:.0f} | "
               f"{r['alpha_z']:.3g} / {r['kl_z']:.1f} |")
     return 0

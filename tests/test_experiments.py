@@ -325,7 +325,7 @@ def test_critic_check_compares_q_with_the_returns_that_followed(tiny, capsys):
     assert r["algo"] == "skill_critic" and r["env_steps"] == 300 and r["last"] == 20 and r["n"] == 30
     assert r["bound"] == pytest.approx(10 / (1 - 0.99)) and np.isfinite(r["q"]) and r["g"] >= 0
     assert critic_check.main([str(run), "--last", "20"]) == 0
-    assert "| skill_critic_s0 | skill_critic | 0 | 300 |" in capsys.readouterr().out
+    assert f"| {run} | skill_critic | 0 | 300 |" in capsys.readouterr().out
     with pytest.raises(ValueError, match="no HL replay"):
         critic_check.check_run(tiny["runs"]["sac"], last=10, max_step_reward=1.0)
 
