@@ -6,7 +6,12 @@
 # then are trained via Skill-Critic with the specified hyperparameter").
 #
 #   .venv/bin/python benchmarks/experiments.py run fork --budget long --workers 2
-#   .venv/bin/python benchmarks/report.py --experiment fork --budget long
+#   .venv/bin/python benchmarks/experiments.py run fork --budget long --seeds 3 4 --variants sc_fork_ll_frozen
+#   .venv/bin/python benchmarks/experiments.py run main --budget long --seeds 3 4 --tasks diagonal_maze --variants spirl
+#   .venv/bin/python benchmarks/report.py --experiment fork --budget long --extra-pipeline in-process \
+#       --extra-run benchmarks/results/main-long/runs/diagonal_maze/spirl_s0 ...   (SPiRL of each seed)
+# Run on 2026-12-18: every variant on seeds 0 and 2; on seed 1 the source and the control only (no run of
+# seed 1 met the goal after the fork); on seeds 3 and 4 the source and the control, against SPiRL.
 name: fork
 budgets_file: budgets.yaml
 seeds: [0, 1, 2]
