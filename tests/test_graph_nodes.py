@@ -571,21 +571,26 @@ def test_resumed_trainer_weights_act_on_any_state_until_the_first_state_anchors_
 
     # a first trainer runs 20 env steps from a fresh simulation and exits with its checkpoint
     first = Child(node_cmd(TRAINER, *common, "total_steps:=20"), tmp_path / "first.log")
-    p = peer("first_peer", first, ready_text="up, mode=")
-    w1 = weights_of(p)
-    for key in ("state", "action", "skill"):
-        wait_matched(p, key, 1, first)
-    p.spin_until(lambda: w1, 60, "the first trainer's weights", first)
-    assert (w1[0].version, w1[0].valid_until) == (0, 50)  # a new run presumes a fresh simulation: exact
-    p.send_spec(spec)
-    obs, _ = env.reset(seed=episode_seed(0, 0))
-    for t in range(21):
-        p.send_state(spec, t, 0, t, obs, seed=episode_seed(0, 0) if t == 0 else None)
-        if t % H == 0:
-            p.pub["skill"].publish(skill_msg.encode(t, 0, H, z))
-        p.pub["action"].publish(action_msg.encode(t, 0, [0.4, 0.4]))
-        obs = env.step(np.array([0.4, 0.4], np.float32))[0]
-    assert first.wait(timeout=60) == 0, first.log
+    try:
+        p = peer("first_peer", first, ready_text="up, mode=")
+        w1 = weights_of(p)
+        for key in ("state", "action", "skill"):
+            wait_matched(p, key, 1, first)
+        p.spin_until(lambda: w1, 60, "the first trainer's weights", first)
+        assert (w1[0].version, w1[0].valid_until) == (0, 50)  # a new run presumes a fresh simulation: exact
+        p.send_spec(spec)
+        obs, _ = env.reset(seed=episode_seed(0, 0))
+        for t in range(21):
+            p.send_state(spec, t, 0, t, obs, seed=episode_seed(0, 0) if t == 0 else None)
+            if t % H == 0:
+                p.pub["skill"].publish(skill_msg.encode(t, 0, H, z))
+            p.pub["action"].publish(action_msg.encode(t, 0, [0.4, 0.4]))
+            obs = env.step(np.array([0.4, 0.4], np.float32))[0]
+            if 0 < t < 20:  # paced like a simulation: an unpaced burst can overwrite undelivered samples
+                p.spin_until(lambda: p.latest("train/env_steps") >= t, 60, f"the trainer at env step {t}", first)
+        assert first.wait(timeout=60) == 0, first.log
+    finally:
+        first.stop()  # a trainer left running would grant permits to the next tests' simulations
     assert "done: 20 env steps" in first.log, first.log
 
     # the restarted trainer: its simulation went on to tick 200 of episode 3 (env-step index 197)
