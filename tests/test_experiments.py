@@ -330,6 +330,19 @@ def test_critic_check_compares_q_with_the_returns_that_followed(tiny, capsys):
         critic_check.check_run(tiny["runs"]["sac"], last=10, max_step_reward=1.0)
 
 
+def test_critic_refit_runs_the_hl_update_on_a_runs_replay(tiny, capsys):
+    from benchmarks import critic_refit
+
+    run = tiny["runs"]["skill_critic"]
+    rows = critic_refit.refit(run, updates=6, every=3, frozen_policy=False, write=lambda s: None)
+    assert [r["updates"] for r in rows] == [3, 6] and all(np.isfinite(r["q"]) for r in rows)
+    frozen = critic_refit.refit(run, updates=4, every=2, frozen_policy=True, write=lambda s: None)
+    assert all(r["kl"] == pytest.approx(0.0, abs=1e-6) for r in frozen)  # the policy stays the prior
+    assert all(r["alpha"] == pytest.approx(1.0) for r in frozen)  # alpha_z is not stepped either
+    assert critic_refit.main([str(run), "--updates", "2", "--every", "1"]) == 0
+    assert "| 2 |" in capsys.readouterr().out
+
+
 def test_diagonal_share_separates_right_angles_from_diagonal_motion():
     t = np.linspace(0.0, 1.0, 101)[:, None]
     diagonal = np.hstack([t, t]) * 5.0  # 45 degrees: every window is diagonal

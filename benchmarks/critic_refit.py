@@ -1,0 +1,76 @@
+"""Refit a fresh HL learner on a finished run's HL replay buffer, offline (issue 6's overestimation hunt).
+
+    .venv/bin/python benchmarks/critic_refit.py runs/experiments/fork/long/diagonal_maze/skill_critic_warmup300k_s3
+    .venv/bin/python benchmarks/critic_refit.py RUN --frozen-policy      # Q^z of the skill prior only
+
+The HL's SAC update (hl.py, the same code as in training) runs ``--updates`` times on the fixed buffer,
+starting from the run's initial networks (HL policy = skill prior, a new critic). Every ``--every``
+updates it prints a table row: mean Q^z and target of the batch, KL_z and alpha_z. With
+``--frozen-policy`` only the critic learns (the policy stays the prior: policy evaluation). A Q^z that
+grows without bound on a buffer with almost no reward, while the frozen-policy refit stays flat, points
+at the policy improvement step exploiting the critic, not at the target formula.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+
+def refit(run: Path, updates: int, every: int, frozen_policy: bool, write=print) -> list[dict]:
+    from skill_critic_ros.core.algo import AlgoConfig, Learner
+    from skill_critic_ros.core.io import safe_torch_load
+    from skill_critic_ros.core.runner import CHECKPOINT_NAME, load_skill_model, make_task_env
+
+    ckpt = run / CHECKPOINT_NAME if run.is_dir() else run
+    state = safe_torch_load(ckpt)
+    cfg = AlgoConfig.from_saved(state["config"])
+    rep = state["learner"].get("replay_hl")
+    if rep is None or not rep.get("has_contents"):
+        raise ValueError(f"{ckpt}: no HL replay contents (a hierarchical run with checkpoint_replay: true)")
+    env = make_task_env(cfg)
+    learner = Learner(cfg, env.spec, load_skill_model(cfg, env.spec))  # the run's initial networks
+    learner.replay_hl.load_state_dict(rep)
+    hl = learner.hl
+    rows = []
+    write(f"refit on {len(learner.replay_hl)} HL transitions of {ckpt} "
+          f"({'policy frozen at the prior' if frozen_policy else 'policy, critic and alpha_z'}):")
+    write("| updates | Q^z (batch mean) | target | KL_z | alpha_z |")
+    write("|---|---|---|---|---|")
+    for i in range(1, updates + 1):
+        batch = learner.replay_hl.sample(cfg.batch_size_hl)
+        if frozen_policy:
+            # the update's own computation with only the critic stepped (SoftActorCritic.optimise)
+            optimise = hl.optimise
+            hl.optimise = lambda c, p, a: optimise(c, p, a, critic_only=True)
+            m = hl.update(batch)
+            hl.optimise = optimise
+        else:
+            m = hl.update(batch)
+        if i % every == 0 or i == updates:
+            row = {"updates": i, **{k.split("/")[1]: float(m[f"hl/{k.split('/')[1]}"]) for k in ("hl/q", "hl/target", "hl/kl", "hl/alpha")}}
+            rows.append(row)
+            write(f"| {i} | {row['q']:.3f} | {row['target']:.3f} | {row['kl']:.3f} | {row['alpha']:.3g} |")
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("run", type=Path, help="a run directory or its checkpoint.pt")
+    ap.add_argument("--updates", type=int, default=12000)
+    ap.add_argument("--every", type=int, default=2000)
+    ap.add_argument("--frozen-policy", action="store_true", help="train the critic only (policy = skill prior)")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    refit(args.run, args.updates, args.every, args.frozen_policy)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
