@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/critic_refit.py runs/experiments/fork/long/diagonal_maze/skill_critic_warmup300k_s3
     .venv/bin/python benchmarks/critic_refit.py RUN --frozen-policy      # Q^z of the skill prior only
+    .venv/bin/python benchmarks/critic_refit.py RUN --set gamma_z=0.9    # the run's config, one value changed
 
 The HL's SAC update (hl.py, the same code as in training) runs ``--updates`` times on the fixed buffer,
 starting from the run's initial networks (HL policy = skill prior, a new critic). Every ``--every``
@@ -23,14 +24,15 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 
-def refit(run: Path, updates: int, every: int, frozen_policy: bool, write=print) -> list[dict]:
+def refit(run: Path, updates: int, every: int, frozen_policy: bool, write=print, overrides: dict | None = None
+          ) -> list[dict]:
     from skill_critic_ros.core.algo import AlgoConfig, Learner
     from skill_critic_ros.core.io import safe_torch_load
     from skill_critic_ros.core.runner import CHECKPOINT_NAME, load_skill_model, make_task_env
 
     ckpt = run / CHECKPOINT_NAME if run.is_dir() else run
     state = safe_torch_load(ckpt)
-    cfg = AlgoConfig.from_saved(state["config"])
+    cfg = AlgoConfig.from_params({**AlgoConfig.saved_config(state["config"]), **(overrides or {})})
     rep = state["learner"].get("replay_hl")
     if rep is None or not rep.get("has_contents"):
         raise ValueError(f"{ckpt}: no HL replay contents (a hierarchical run with checkpoint_replay: true)")
@@ -40,7 +42,8 @@ def refit(run: Path, updates: int, every: int, frozen_policy: bool, write=print)
     hl = learner.hl
     rows = []
     write(f"refit on {len(learner.replay_hl)} HL transitions of {ckpt} "
-          f"({'policy frozen at the prior' if frozen_policy else 'policy, critic and alpha_z'}):")
+          f"({'policy frozen at the prior' if frozen_policy else 'policy, critic and alpha_z'}"
+          f"{'; ' + ', '.join(f'{k}={v}' for k, v in overrides.items()) if overrides else ''}):")
     write("| updates | Q^z (batch mean) | target | KL_z | alpha_z |")
     write("|---|---|---|---|---|")
     for i in range(1, updates + 1):
@@ -66,9 +69,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--updates", type=int, default=12000)
     ap.add_argument("--every", type=int, default=2000)
     ap.add_argument("--frozen-policy", action="store_true", help="train the critic only (policy = skill prior)")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="change a trainer parameter of the run's config for the refit (repeatable)")
     args = ap.parse_args(argv)
+    from skill_critic_ros.config import parse_value
+
+    overrides = {}
+    for item in args.set:
+        name, sep, value = item.partition("=")
+        if not sep:
+            ap.error(f"--set expects NAME=VALUE, got {item!r}")
+        overrides[name.strip()] = parse_value(value)
     torch.set_num_threads(1)
-    refit(args.run, args.updates, args.every, args.frozen_policy)
+    refit(args.run, args.updates, args.every, args.frozen_policy, overrides=overrides)
     return 0
 
 

@@ -339,8 +339,11 @@ def test_critic_refit_runs_the_hl_update_on_a_runs_replay(tiny, capsys):
     frozen = critic_refit.refit(run, updates=4, every=2, frozen_policy=True, write=lambda s: None)
     assert all(r["kl"] == pytest.approx(0.0, abs=1e-6) for r in frozen)  # the policy stays the prior
     assert all(r["alpha"] == pytest.approx(1.0) for r in frozen)  # alpha_z is not stepped either
-    assert critic_refit.main([str(run), "--updates", "2", "--every", "1"]) == 0
-    assert "| 2 |" in capsys.readouterr().out
+    assert critic_refit.main([str(run), "--updates", "2", "--every", "1", "--set", "gamma_z=0.5"]) == 0
+    out = capsys.readouterr().out
+    assert "| 2 |" in out and "gamma_z=0.5" in out
+    with pytest.raises(ValueError, match="unknown trainer parameters"):
+        critic_refit.refit(run, 1, 1, False, write=lambda s: None, overrides={"bogus": 1})
 
 
 def test_diagonal_share_separates_right_angles_from_diagonal_motion():
