@@ -48,19 +48,29 @@ def returns_within_episode(reward: np.ndarray, ends: np.ndarray, gamma: float) -
     return out
 
 
-def check_run(path: Path, last: int, max_step_reward: float) -> dict:
+def open_run(path: Path, overrides: dict | None = None):
+    """(checkpoint path, state, AlgoConfig, a Learner built from it, HL replay state) of a finished run;
+    ``overrides`` change parameters of its config. The Learner has the run's initial networks: load
+    ``state["learner"]`` for its final ones. ValueError if the run kept no HL replay contents."""
     from skill_critic_ros.core.algo import AlgoConfig, Learner
-    from skill_critic_ros.core.distributions import diag_gaussian_kl
     from skill_critic_ros.core.io import safe_torch_load
     from skill_critic_ros.core.runner import CHECKPOINT_NAME, load_skill_model, make_task_env
-    from skill_critic_ros.core.targets import return_bound
 
     ckpt = path / CHECKPOINT_NAME if path.is_dir() else path
     state = safe_torch_load(ckpt)
-    cfg = AlgoConfig.from_saved(state["config"])
+    cfg = AlgoConfig.from_params({**AlgoConfig.saved_config(state["config"]), **(overrides or {})})
     rep = state["learner"].get("replay_hl")
     if rep is None or not rep.get("has_contents"):
         raise ValueError(f"{ckpt}: no HL replay contents (a hierarchical run with checkpoint_replay: true)")
+    env = make_task_env(cfg)
+    return ckpt, state, cfg, Learner(cfg, env.spec, load_skill_model(cfg, env.spec)), rep
+
+
+def check_run(path: Path, last: int, max_step_reward: float) -> dict:
+    from skill_critic_ros.core.distributions import diag_gaussian_kl
+    from skill_critic_ros.core.targets import return_bound
+
+    ckpt, state, cfg, learner, rep = open_run(path)
     if rep["total_added"] != rep["size"]:
         raise ValueError(f"{ckpt}: the HL replay has wrapped; its rows are no longer in insertion order")
     d = rep["data"]
@@ -68,8 +78,6 @@ def check_run(path: Path, last: int, max_step_reward: float) -> dict:
     reward = d["reward"].numpy()
     ends = episode_ends(d["obs"].numpy(), d["next_obs"].numpy())
     g = returns_within_episode(reward, ends, cfg.gamma_z)
-    env = make_task_env(cfg)
-    learner = Learner(cfg, env.spec, load_skill_model(cfg, env.spec))
     learner.load_state_dict(state["learner"])
     hl = learner.hl
     sl = slice(max(0, n - last), n)

@@ -14,6 +14,7 @@ at the policy improvement step exploiting the critic, not at the target formula.
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 from pathlib import Path
 
@@ -23,23 +24,16 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from benchmarks.critic_check import open_run  # noqa: E402
+
 
 def refit(run: Path, updates: int, every: int, frozen_policy: bool, write=print, overrides: dict | None = None
           ) -> list[dict]:
-    from skill_critic_ros.core.algo import AlgoConfig, Learner
-    from skill_critic_ros.core.io import safe_torch_load
-    from skill_critic_ros.core.runner import CHECKPOINT_NAME, load_skill_model, make_task_env
-
-    ckpt = run / CHECKPOINT_NAME if run.is_dir() else run
-    state = safe_torch_load(ckpt)
-    cfg = AlgoConfig.from_params({**AlgoConfig.saved_config(state["config"]), **(overrides or {})})
-    rep = state["learner"].get("replay_hl")
-    if rep is None or not rep.get("has_contents"):
-        raise ValueError(f"{ckpt}: no HL replay contents (a hierarchical run with checkpoint_replay: true)")
-    env = make_task_env(cfg)
-    learner = Learner(cfg, env.spec, load_skill_model(cfg, env.spec))  # the run's initial networks
+    ckpt, _, cfg, learner, rep = open_run(run, overrides)  # the run's initial networks, its final replay
     learner.replay_hl.load_state_dict(rep)
     hl = learner.hl
+    if frozen_policy:  # the update's own computation with only the critic stepped (SoftActorCritic.optimise)
+        hl.optimise = functools.partial(hl.optimise, critic_only=True)
     rows = []
     write(f"refit on {len(learner.replay_hl)} HL transitions of {ckpt} "
           f"({'policy frozen at the prior' if frozen_policy else 'policy, critic and alpha_z'}"
@@ -47,17 +41,9 @@ def refit(run: Path, updates: int, every: int, frozen_policy: bool, write=print,
     write("| updates | Q^z (batch mean) | target | KL_z | alpha_z |")
     write("|---|---|---|---|---|")
     for i in range(1, updates + 1):
-        batch = learner.replay_hl.sample(cfg.batch_size_hl)
-        if frozen_policy:
-            # the update's own computation with only the critic stepped (SoftActorCritic.optimise)
-            optimise = hl.optimise
-            hl.optimise = lambda c, p, a: optimise(c, p, a, critic_only=True)
-            m = hl.update(batch)
-            hl.optimise = optimise
-        else:
-            m = hl.update(batch)
+        m = hl.update(learner.replay_hl.sample(cfg.batch_size_hl))
         if i % every == 0 or i == updates:
-            row = {"updates": i, **{k.split("/")[1]: float(m[f"hl/{k.split('/')[1]}"]) for k in ("hl/q", "hl/target", "hl/kl", "hl/alpha")}}
+            row = {"updates": i, **{k: float(m[f"hl/{k}"]) for k in ("q", "target", "kl", "alpha")}}
             rows.append(row)
             write(f"| {i} | {row['q']:.3f} | {row['target']:.3f} | {row['kl']:.3f} | {row['alpha']:.3g} |")
     return rows

@@ -186,6 +186,11 @@ class AlgoConfig:
         return self.algo in HIERARCHICAL
 
     @property
+    def warmup_checkpoint_step(self) -> int | None:
+        """The env step whose state ``warmup_checkpoint`` keeps (the end of skill_critic's warm-up), or None."""
+        return self.hl_warmup_steps if self.warmup_checkpoint and self.algo == "skill_critic" else None
+
+    @property
     def has_warmup(self) -> bool:
         """Algorithms whose LL is trained only after the HL warm-up (Alg. 1 line 14)."""
         return self.algo in ("skill_critic", "reskill")

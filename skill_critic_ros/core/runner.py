@@ -253,12 +253,18 @@ def load_demos(cfg: AlgoConfig):
     return load_dataset(cfg.path("dataset"))
 
 
+def config_changes(saved: dict, cfg: AlgoConfig, allowed: frozenset) -> str:
+    """The parameters outside ``allowed`` in which ``cfg`` differs from a checkpoint's config, as text
+    ("name: checkpoint A vs now B, ..."; "" if none); a config older than ADDED_PARAMS is filled in first."""
+    now, saved = cfg.to_dict(), AlgoConfig.saved_config(saved)
+    return ", ".join(f"{k}: checkpoint {saved.get(k)!r} vs now {now[k]!r}"
+                     for k in sorted(now) if k not in allowed and saved.get(k) != now[k])
+
+
 def check_resumable(saved: dict, cfg: AlgoConfig) -> None:
     """Refuse to resume a checkpoint whose algorithmic configuration differs from ``cfg``."""
-    now, saved = cfg.to_dict(), AlgoConfig.saved_config(saved)
-    diff = {k: (saved.get(k), now[k]) for k in now if k not in RESUMABLE_CHANGES and saved.get(k) != now[k]}
-    if diff:
-        text = ", ".join(f"{k}: checkpoint {a!r} vs now {b!r}" for k, (a, b) in sorted(diff.items()))
+    text = config_changes(saved, cfg, RESUMABLE_CHANGES)
+    if text:
         raise CheckpointMismatchError(f"cannot resume with a different configuration ({text})")
 
 
@@ -281,12 +287,10 @@ def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model) -> dict:
         raise CheckpointMismatchError(
             f"a fork starts at the end of the HL warm-up: this checkpoint is at env step {steps} with "
             f"{source['learner']['ll']['updates']} LL updates, its warm-up ends at {saved['hl_warmup_steps']}")
-    now = cfg.to_dict()
-    allowed = RESUMABLE_CHANGES | FORKABLE_CHANGES
-    diff = sorted(k for k in now if k not in allowed and saved.get(k) != now[k])
-    if diff:
-        text = ", ".join(f"{k}: source {saved.get(k)!r} vs now {now[k]!r}" for k in diff)
+    text = config_changes(saved, cfg, RESUMABLE_CHANGES | FORKABLE_CHANGES)
+    if text:
         raise CheckpointMismatchError(f"a fork may change only {sorted(FORKABLE_CHANGES)} ({text})")
+    now = cfg.to_dict()
     # seeded like the source, so with unchanged settings its LL is the source's, bit for bit
     fresh = Learner(cfg, spec, skill_model).state_dict(include_replay=False)
     state = dict(source, config=now)
@@ -446,7 +450,7 @@ def run_training(
             last_eval = run_eval()
         if cfg.checkpoint_interval and env_steps % cfg.checkpoint_interval == 0:
             save_checkpoint()
-        if cfg.warmup_checkpoint and cfg.algo == "skill_critic" and env_steps == cfg.hl_warmup_steps:
+        if env_steps == cfg.warmup_checkpoint_step:
             save_checkpoint(run_dir / WARMUP_CHECKPOINT_NAME)  # the fork point (fork_run)
         progress.maybe_report(env_steps, total_updates())
 

@@ -352,7 +352,7 @@ class Trainer(ParamNode):
             self._evaluate()
         if crossed(prev, n, cfg.checkpoint_interval):
             self._save_checkpoint()
-        if cfg.warmup_checkpoint and cfg.algo == "skill_critic" and prev < cfg.hl_warmup_steps <= n:
+        if cfg.warmup_checkpoint_step is not None and prev < cfg.warmup_checkpoint_step <= n:
             self._save_checkpoint(self.run_dir / WARMUP_CHECKPOINT_NAME)  # the fork point (runner.fork_state)
         self.progress.maybe_report(n, self._total_updates())
         if n >= cfg.total_steps:
