@@ -25,7 +25,8 @@ in-process runner), so a crash of one run does not stop the others; ``--workers`
 
 Forks: a variant with ``fork_from: <variant>`` (skill_critic) starts at that variant's warm-up checkpoint
 of the same seed (``train_main --fork-from``; the source sets ``warmup_checkpoint: true``) with its own LL
-settings. Sources are planned with their forks and run first; a fork waits until its fork point exists.
+settings; a spirl variant forked so continues the warm-up with its HL alone (a SPiRL run from step 0, bit
+for bit). Sources are planned with their forks and run first; a fork waits until its fork point exists.
 
 Resuming: invoking the same command again skips runs whose ``done.json`` matches the budget's
 ``total_steps``, and continues every other run from its ``checkpoint.pt`` (``resume: true``); a run
@@ -65,6 +66,7 @@ STOP_DEADLINE_S = 30.0  # SIGINT -> SIGKILL
 # Trainer parameters the harness owns: an experiment or budget must not set them.
 HARNESS_KEYS = frozenset({"task", "algo", "seed", "run_dir", "resume", "skill_checkpoint", "dataset", "num_threads"})
 ALGOS = ("skill_critic", "spirl", "reskill", "sac", "bc_sac")
+FORK_ALGOS = ("skill_critic", "spirl")  # skill_critic_ros.core.runner.FORK_ALGOS
 
 
 class DefinitionError(ValueError):
@@ -191,8 +193,8 @@ def load_experiment(name_or_path: str) -> Experiment:
         where = f"{path}: variant {v.name!r}: fork_from {v.fork_from!r}"
         if src is None or src.fork_from:
             raise DefinitionError(f"{where} must name a variant of task {v.task!r} that is not a fork itself")
-        if v.algo != "skill_critic" or src.algo != "skill_critic":
-            raise DefinitionError(f"{where}: only skill_critic variants fork from skill_critic variants")
+        if v.algo not in FORK_ALGOS or src.algo != "skill_critic":
+            raise DefinitionError(f"{where}: only {' and '.join(FORK_ALGOS)} variants fork, from skill_critic variants")
         if src.overrides.get("warmup_checkpoint") is not True:
             raise DefinitionError(f"{where}: the source must set warmup_checkpoint: true (its fork point)")
     if "budgets" in doc:
@@ -343,6 +345,24 @@ class Run:
     def logged_step(self) -> int:
         """The newest env step in metrics.csv (0 if none): progress of a running or partial run."""
         return last_csv_step(self.dir / "metrics.csv")
+
+    @property
+    def first_step(self) -> int:
+        """The env step this run's own work starts at: its source's warm-up end for a fork, else 0."""
+        return int(self.source.trainer_values()["hl_warmup_steps"]) if self.source is not None else 0
+
+    def steps_to_run(self) -> int:
+        """The env steps this run itself trains (a fork: those after its fork point)."""
+        return self.total_steps - self.first_step
+
+    def steps_run(self, resuming: bool = False) -> int:
+        """Of ``steps_to_run``, those done: logged in metrics.csv, or with ``resuming`` (a run about to be
+        continued) those up to its checkpoint, where it resumes -- its newer rows are dropped then."""
+        if self.done():
+            return self.steps_to_run()
+        ckpt = self.dir / "checkpoint.pt"
+        step = (checkpoint_steps(ckpt) if ckpt.is_file() else 0) if resuming else self.logged_step()
+        return min(max(0, step - self.first_step), self.steps_to_run())
 
 
 def last_csv_step(path: Path) -> int:
@@ -569,8 +589,8 @@ def _run_all(stage1: Stage1, runs: list[Run], workers: int, progress_interval_s:
     if stop.is_set():
         return [Outcome(r, "interrupted") for r in runs]
     running: dict[str, subprocess.Popen] = {}
-    total_steps = sum(r.total_steps for r in runs)
-    start_steps = sum(r.total_steps if r.done() else min(r.logged_step(), r.total_steps) for r in runs)
+    total_steps = sum(r.steps_to_run() for r in runs)
+    start_steps = sum(r.steps_run(resuming=True) for r in runs)
     todo = [r for r in runs if r.done() is None]
     write(f"[{runs[0].experiment} {runs[0].budget.name}] {len(runs)} runs, {len(runs) - len(todo)} already done, "
           f"{len(todo)} to run on {workers} workers; {total_steps} env steps in all")
@@ -602,7 +622,7 @@ def progress_line(runs, futures, running, start_steps: int, total_steps: int, t0
     finished = [f.result() for f in futures if f.done()]
     done = sum(r.done() is not None for r in runs)
     failed = sum(o.status == "failed" for o in finished)
-    steps = sum(r.total_steps if r.done() else min(r.logged_step(), r.total_steps) for r in runs)
+    steps = sum(r.steps_run() for r in runs)
     elapsed = time.time() - t0
     rate = (steps - start_steps) / elapsed if elapsed > 0 else 0.0
     eta = (total_steps - steps) / rate if rate > 0 else math.inf

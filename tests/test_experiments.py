@@ -259,6 +259,22 @@ def test_archive_prefers_the_longer_run_and_drops_a_stale_rollout(tiny, tmp_path
     assert not (archived / "done.json").exists()  # the unfinished run has no done marker
 
 
+def test_progress_of_a_run_about_to_resume_starts_at_its_checkpoint(tiny, tmp_path):
+    """A partial run resumes at its checkpoint and drops the newer metrics rows: the harness's progress
+    line starts from there (otherwise its first rate is negative)."""
+    import torch
+
+    exp = experiments.load_experiment(str(tiny["exp"]))
+    run = experiments.plan_runs(exp, exp.budget("tiny"), tmp_path / "runs", variants=["sac"])[1][0]
+    shutil.copytree(tiny["runs"]["sac"], run.dir)
+    assert run.steps_run() == run.steps_run(resuming=True) == 300  # done
+    (run.dir / "done.json").unlink()
+    torch.save({"env_steps": 150}, run.dir / "checkpoint.pt")  # checkpointed at 150, logged to 300
+    assert (run.steps_run(), run.steps_run(resuming=True)) == (300, 150)
+    (run.dir / "checkpoint.pt").unlink()  # no checkpoint: it restarts from step 0
+    assert run.steps_run(resuming=True) == 0
+
+
 def test_a_failing_run_is_reported_and_the_others_still_count(tiny):
     broken = dict(TINY, variants=[*TINY["variants"],
                                   {"name": "bad_gamma", "task": "diagonal_maze", "algo": "sac", "set": {"gamma": 5.0}}])
@@ -279,20 +295,31 @@ def test_fork_variants_start_at_their_sources_warmup_checkpoint(tiny):
     source = {"name": "sc_src", "task": "diagonal_maze", "algo": "skill_critic", "set": {"warmup_checkpoint": True}}
     fork = {"name": "sc_fork", "task": "diagonal_maze", "algo": "skill_critic", "fork_from": "sc_src",
             "set": {"delta_a": 3.0}}
+    spirl_fork = {"name": "sp_fork", "task": "diagonal_maze", "algo": "spirl", "fork_from": "sc_src"}
+    spirl = {"name": "sp", "task": "diagonal_maze", "algo": "spirl"}
     f = tiny["tmp"] / "tiny_fork.yaml"
-    f.write_text(yaml.safe_dump(dict(TINY, name="tinyfork", variants=[fork, source])))
+    f.write_text(yaml.safe_dump(dict(TINY, name="tinyfork", variants=[fork, source, spirl_fork, spirl])))
     exp = experiments.load_experiment(str(f))
     _, runs = experiments.plan_runs(exp, exp.budget("tiny"), tiny["root"], variants=["sc_fork"])
     assert [r.variant.name for r in runs] == ["sc_src", "sc_fork"]  # the source is planned, and first
     cmd = runs[1].command()
     assert cmd[-2:] == ["--fork-from", str(runs[0].dir / "checkpoint_warmup.pt")]
-    assert experiments.main(["run", str(f), *tiny["base"], "--workers", "2", "--variants", "sc_fork"]) == 0
+    assert experiments.main(["run", str(f), *tiny["base"], "--workers", "2",
+                             "--variants", "sc_fork", "sp_fork", "sp"]) == 0
+    import csv
+
+    def rows(run_dir, after=100):  # every value of the rows after the fork but the clock's (the fork's
+        with open(run_dir / "metrics.csv") as fh:  # header is its source's: blank LL columns)
+            return [{k: v for k, v in r.items() if v != "" and not k.startswith(("wall", "rate/"))}
+                    for r in csv.DictReader(fh) if int(float(r["step"])) > after]
+    # SPiRL continuing Skill-Critic's warm-up is the SPiRL run from step 0 (experiment "paired")
+    sp_dir = runs[0].dir.parent
+    assert rows(sp_dir / "sp_fork_s0") == rows(sp_dir / "sp_s0") and rows(sp_dir / "sp_s0")
     src_dir, fork_dir = runs[0].dir, runs[1].dir
     assert (src_dir / "checkpoint_warmup.pt").is_file() and (fork_dir / "done.json").is_file()
     assert "forked from" in (fork_dir / "train.log").read_text()
     info = json.loads((fork_dir / "run_info.json").read_text())
     assert info["fork_from"] == str(src_dir / "checkpoint_warmup.pt")
-    import csv
     with open(src_dir / "metrics.csv") as a, open(fork_dir / "metrics.csv") as b:
         rows_a, rows_b = list(csv.DictReader(a)), list(csv.DictReader(b))
     warm = [r for r in rows_a if int(float(r["step"])) <= 100]  # hl_warmup_steps of the tiny budget
@@ -303,12 +330,15 @@ def test_fork_variants_start_at_their_sources_warmup_checkpoint(tiny):
     for variants, match in (([dict(source, fork="x")], "unknown keys"),
                             ([dict(fork, fork_from="nope"), source], "must name a variant"),
                             ([fork, dict(source, set={})], "warmup_checkpoint"),
-                            ([dict(fork, algo="spirl"), source], "only skill_critic")):
+                            ([dict(fork, algo="reskill"), source], "only skill_critic and spirl"),
+                            ([fork, dict(source, algo="spirl")], "from skill_critic variants")):
         f.write_text(yaml.safe_dump(dict(TINY, variants=variants)))
         with pytest.raises(experiments.DefinitionError, match=match):
             experiments.load_experiment(str(f))
-    fork_exp = experiments.load_experiment("fork")  # the shipped fork experiment loads
-    assert any(v.fork_from for v in fork_exp.variants)
+    # progress counts a fork's own steps only: those after its fork point
+    assert (runs[0].steps_to_run(), runs[1].steps_to_run()) == (300, 200) and runs[1].steps_run() == 200
+    for name in ("fork", "paired"):  # the shipped fork experiments load
+        assert any(v.fork_from for v in experiments.load_experiment(name).variants)
 
 
 def test_critic_check_compares_q_with_the_returns_that_followed(tiny, capsys):

@@ -219,6 +219,54 @@ def test_a_fork_rebuilds_the_ll_from_its_configuration_and_refuses_other_changes
         fork_state(late, tiny_cfg("skill_critic", **common), spec, sm)
 
 
+def test_a_spirl_fork_of_a_skill_critic_warmup_is_a_spirl_run_from_scratch(tmp_path):
+    """Skill-Critic's warm-up is SPiRL's bit for bit, so SPiRL continuing it (experiment "paired") must
+    end exactly where a SPiRL run from step 0 ends: learner, acting policies, episode, metrics."""
+    import csv as _csv
+
+    from skill_critic_ros.core.runner import WARMUP_CHECKPOINT_NAME, fork_state
+
+    spec = ToyPointEnv().spec
+    sm = tiny_skill_model(spec, H=H)
+    common = dict(hl_warmup_steps=40, policy_sync_interval=20, learning_starts=8, eval_interval=50,
+                  log_interval=10, total_steps=110)
+    _run(tiny_cfg("skill_critic", run_dir=str(tmp_path / "src"), warmup_checkpoint=True, **common), sm)
+    scratch = _run(tiny_cfg("spirl", run_dir=str(tmp_path / "scratch"), **common), sm)
+    warm = safe_torch_load(tmp_path / "src" / WARMUP_CHECKPOINT_NAME)
+    cfg = tiny_cfg("spirl", run_dir=str(tmp_path / "fork"), resume=True, delta_a=1.0, **common)
+    state = fork_state(warm, cfg, spec, sm)
+    assert state["learner"]["algo"] == "spirl" and state["learner"]["replay_ll"] is None
+    (tmp_path / "fork").mkdir()
+    torch.save(state, tmp_path / "fork" / "checkpoint.pt")
+    fork = _run(cfg, sm)
+    assert fork["learner"].hl.updates > state["learner"]["hl"]["updates"] > 0  # it learnt after the fork
+    a, b = scratch["learner"].state_dict(), fork["learner"].state_dict()
+    ca, cb = a.pop("config"), b.pop("config")
+    assert {k for k in ca if ca[k] != cb[k]} == {"run_dir", "resume", "delta_a"}
+    _assert_same(a, b)
+    end = [safe_torch_load(tmp_path / d / "checkpoint.pt") for d in ("scratch", "fork")]
+    for key in ("acting_agent", "assembler", "collector"):
+        _assert_same(end[0][key], end[1][key], key)
+
+    def rows(run):  # the fork's own rows: every value the same as the run from scratch
+        with open(tmp_path / run / "metrics.csv") as f:
+            return [{k: v for k, v in r.items() if not k.startswith(("wall", "rate/"))}
+                    for r in _csv.DictReader(f) if int(float(r["step"])) > 40]
+    assert rows("scratch") == rows("fork") and rows("fork")
+    # the HL side may not change, and the warm-up must end on a sync point of the acting policies
+    with pytest.raises(CheckpointMismatchError, match="gamma_z"):
+        fork_state(warm, tiny_cfg("spirl", **{**common, "gamma_z": 0.9}), spec, sm)
+    odd = {**common, "policy_sync_interval": 30, "total_steps": 41}  # the warm-up ends between two syncs
+    _run(tiny_cfg("skill_critic", run_dir=str(tmp_path / "odd"), warmup_checkpoint=True, **odd), sm)
+    with pytest.raises(CheckpointMismatchError, match="sync point"):
+        fork_state(safe_torch_load(tmp_path / "odd" / WARMUP_CHECKPOINT_NAME), tiny_cfg("spirl", **odd), spec, sm)
+    late = safe_torch_load(tmp_path / "src" / "checkpoint.pt")
+    with pytest.raises(CheckpointMismatchError, match="end of the HL warm-up"):
+        fork_state(late, tiny_cfg("spirl", **common), spec, sm)
+    with pytest.raises(CheckpointMismatchError, match="from a skill_critic warm-up"):
+        fork_state(safe_torch_load(tmp_path / "scratch" / "checkpoint.pt"), cfg, spec, sm)
+
+
 def test_train_main_fork_from_starts_at_the_source_then_resumes_its_own_checkpoint(tmp_path, capsys):
     import csv as _csv
 

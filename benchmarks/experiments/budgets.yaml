@@ -51,6 +51,22 @@ long:
     checkpoint_interval: 20000
     log_interval: 2000
     progress_interval_s: 60.0
+xlong:
+  # 50 % of the paper's steps, on medium's Stage 1: 1M steps, 500k of them HL warm-up (the 1:1 split).
+  # Made for issue 6's question after the long budget (BENCHMARKS.md, "Results: paired"): with the
+  # warm-up 2.5x long's, does the HL learn the route before the joint phase starts, and is Skill-Critic
+  # then above SPiRL? Estimated from long's rates: ~35 min (SPiRL) and ~50 min (Skill-Critic) per run
+  # on one core of this Intel Xeon.
+  stage1: medium
+  trainer:
+    total_steps: 1000000
+    hl_warmup_steps: 500000
+    learning_starts: 5000
+    eval_interval: 25000
+    eval_episodes: 4
+    checkpoint_interval: 25000
+    log_interval: 2500
+    progress_interval_s: 60.0
 full:
   # The paper's schedule: 1M HL warm-up + 1M joint steps, 85k demonstrations.
   collect_demos: {num_trajectories: 85000, seed: 0, workers: 2}

@@ -27,6 +27,9 @@ start there: the LL learner, untouched until then, is rebuilt from the new confi
 else (HL, replay, RNGs, the episode in progress) continues. The paper's ablations are such forks: "all
 methods use N_HL-warm-up = 1M, then are trained via Skill-Critic with the specified hyperparameter".
 A fork with the source's own configuration continues it bit for bit (tests/test_stage2_runner.py).
+A spirl run may fork there too: Skill-Critic's warm-up is SPiRL's bit for bit, so a SPiRL run that
+continues it (the HL alone, the LL at the decoder mean) is a SPiRL run from step 0 -- same data, same HL,
+same RNG streams -- which pairs the two methods on one warm-up (tested against a SPiRL run from scratch).
 """
 from __future__ import annotations
 
@@ -58,6 +61,7 @@ RESUMABLE_CHANGES = frozenset({
 })
 # Parameters a fork at the end of the warm-up may change as well: they act on the LL learner only, which
 # does nothing during the warm-up and is rebuilt at the fork (fork_run).
+FORK_ALGOS = ("skill_critic", "spirl")  # what may start at a skill_critic warm-up checkpoint
 FORKABLE_CHANGES = frozenset({
     "delta_a", "log_sigma_a", "alpha_a_init", "qa_target", "ll_prior", "arrival_regulariser",
     "target_entropy_per_dim", "ll_updates_per_step", "batch_size_ll", "ll_policy_delay_steps",
@@ -273,20 +277,24 @@ def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model) -> dict:
     ``cfg``, all else kept. ``source``: a skill_critic checkpoint of the runner or the trainer node taken
     at the end of its HL warm-up (``warmup_checkpoint``); the result keeps its format.
 
-    Refused (CheckpointMismatchError) unless both runs are skill_critic, the source stands exactly at the
-    end of its warm-up with no LL update made, and the configurations differ only in RESUMABLE_CHANGES
-    and FORKABLE_CHANGES.
+    Refused (CheckpointMismatchError) unless the source is skill_critic and this run skill_critic or
+    spirl (``_spirl_continuation``), the source stands exactly at the end of its warm-up with no LL update
+    made, and the configurations differ only in RESUMABLE_CHANGES and FORKABLE_CHANGES.
     """
     if not {"config", "env_steps", "learner"} <= set(source):
         raise CheckpointError(f"not a Stage 2 checkpoint (format {source.get('format')!r})")
     saved = AlgoConfig.saved_config(source["config"])
-    if cfg.algo != "skill_critic" or saved.get("algo") != "skill_critic":
-        raise CheckpointMismatchError(f"only skill_critic runs fork (source {saved.get('algo')!r}, this run {cfg.algo!r})")
+    if cfg.algo not in FORK_ALGOS or saved.get("algo") != "skill_critic":
+        raise CheckpointMismatchError(
+            f"only {' and '.join(FORK_ALGOS)} runs fork, from a skill_critic warm-up "
+            f"(source {saved.get('algo')!r}, this run {cfg.algo!r})")
     steps = int(source["env_steps"])
     if steps != int(saved["hl_warmup_steps"]) or source["learner"]["ll"]["updates"] != 0:
         raise CheckpointMismatchError(
             f"a fork starts at the end of the HL warm-up: this checkpoint is at env step {steps} with "
             f"{source['learner']['ll']['updates']} LL updates, its warm-up ends at {saved['hl_warmup_steps']}")
+    if cfg.algo == "spirl":
+        return _spirl_continuation(source, saved, cfg, spec, skill_model)
     text = config_changes(saved, cfg, RESUMABLE_CHANGES | FORKABLE_CHANGES)
     if text:
         raise CheckpointMismatchError(f"a fork may change only {sorted(FORKABLE_CHANGES)} ({text})")
@@ -303,6 +311,35 @@ def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model) -> dict:
     for agent in agents:  # the fresh LL policy, the source's warm-up flag
         agent["ll"] = {**fresh["agent"]["ll"], "ll_finetune": agent["ll"]["ll_finetune"]}
     state["learner"] = learner
+    return state
+
+
+def _spirl_continuation(source: dict, saved: dict, cfg: AlgoConfig, spec, skill_model) -> dict:
+    """fork_state for a spirl run: the source's HL (policy, critic, temperature, optimisers), HL replay,
+    update and sampling generators and episode in progress, with SPiRL's LL (the frozen decoder) and no LL
+    learner or LL replay. Only the algorithm and the LL-only settings may differ from the source, and its
+    warm-up must end on a policy sync point (skill_critic syncs the acting policies at the end of its
+    warm-up as well, spirl only every ``policy_sync_interval`` steps)."""
+    text = config_changes(saved, cfg, RESUMABLE_CHANGES | FORKABLE_CHANGES | {"algo"})
+    if text:
+        raise CheckpointMismatchError(f"a spirl fork of a skill_critic warm-up may change only its LL settings ({text})")
+    if int(saved["hl_warmup_steps"]) % cfg.policy_sync_interval:
+        raise CheckpointMismatchError(
+            f"a spirl fork needs the source's warm-up ({saved['hl_warmup_steps']} steps) to end on a policy "
+            f"sync point (policy_sync_interval {cfg.policy_sync_interval}), or its acting HL would differ")
+    now = cfg.to_dict()
+    fresh = Learner(cfg, spec, skill_model).state_dict(include_replay=False)
+    src = source["learner"]
+    learner = dict(fresh, hl=src["hl"], gen=src["gen"], replay_hl=src["replay_hl"],
+                   env_steps=src["env_steps"], bc_done=src["bc_done"])
+
+    def agent(src_agent: dict) -> dict:  # the source's HL and generators, SPiRL's decoder as the LL
+        return dict(src_agent, ll=fresh["agent"]["ll"])
+
+    learner["agent"] = agent(src["agent"])
+    state = dict(source, config=now, learner=learner)
+    if "acting_agent" in source:  # the runner's; the trainer node's checkpoints hold the learner's only
+        state["acting_agent"] = agent(source["acting_agent"])
     return state
 
 
