@@ -70,7 +70,7 @@ trainer:
     checkpoint_replay: true           # needed for an exact resume (~25 MB per 100k steps)
     warmup_checkpoint: false          # skill_critic: keep checkpoint_warmup.pt from the end of the warm-up, so
                                       # variants can fork there (train_main --fork-from; the paper's ablations
-                                      # all continue one warm-up)
+                                      # all continue one warm-up), and SPiRL can continue it
     log_interval: 1000
     progress_interval_s: 10.0
     tensorboard: true

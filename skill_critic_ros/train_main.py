@@ -4,8 +4,9 @@
     python -m skill_critic_ros.train_main --params-file params/tasks/diagonal_maze.yaml --set resume=true
     python -m skill_critic_ros.train_main ... --set resume=true --fork-from OTHER_RUN/checkpoint_warmup.pt
 
-``--fork-from`` starts a skill_critic run at another run's warm-up checkpoint (``warmup_checkpoint``),
-with this run's LL settings (``skill_critic_ros.core.runner.fork_run``); if ``run_dir`` already holds a
+``--fork-from`` starts a skill_critic run at another skill_critic run's warm-up checkpoint
+(``warmup_checkpoint``), with this run's LL settings, or a spirl run there (it continues the warm-up as
+SPiRL, the HL alone) (``skill_critic_ros.core.runner.fork_run``); if ``run_dir`` already holds a
 checkpoint and ``resume`` is true, that checkpoint is continued instead (the fork was made earlier).
 
 Parameters: params/trainer.yaml (defaults), then each ``--params-file`` (ROS format; sections
