@@ -59,9 +59,9 @@ RESUMABLE_CHANGES = frozenset({
     "join_timeout", "metrics_period",  # trainer node only: no effect on learning
     "warmup_checkpoint",
 })
+FORK_ALGOS = ("skill_critic", "spirl")  # what may start at a skill_critic warm-up checkpoint
 # Parameters a fork at the end of the warm-up may change as well: they act on the LL learner only, which
 # does nothing during the warm-up and is rebuilt at the fork (fork_run).
-FORK_ALGOS = ("skill_critic", "spirl")  # what may start at a skill_critic warm-up checkpoint
 FORKABLE_CHANGES = frozenset({
     "delta_a", "log_sigma_a", "alpha_a_init", "qa_target", "ll_prior", "arrival_regulariser",
     "target_entropy_per_dim", "ll_updates_per_step", "batch_size_ll", "ll_policy_delay_steps",
