@@ -624,7 +624,7 @@ def progress_line(runs, futures, running, start_steps: int, total_steps: int, t0
     failed = sum(o.status == "failed" for o in finished)
     steps = sum(r.steps_run() for r in runs)
     elapsed = time.time() - t0
-    rate = (steps - start_steps) / elapsed if elapsed > 0 else 0.0
+    rate = (steps - start_steps) / elapsed if elapsed >= 1.0 else 0.0  # no rate from a first instant
     eta = (total_steps - steps) / rate if rate > 0 else math.inf
     return (f"[{runs[0].experiment} {runs[0].budget.name}] runs done {done}/{len(runs)} ({len(running)} running, "
             f"{failed} failed) | env steps {steps}/{total_steps} ({100.0 * steps / max(total_steps, 1):.1f}%) | "
