@@ -8,6 +8,8 @@
 (``warmup_checkpoint``), with this run's LL settings, or a spirl run there (it continues the warm-up as
 SPiRL, the HL alone) (``skill_critic_ros.core.runner.fork_run``); if ``run_dir`` already holds a
 checkpoint and ``resume`` is true, that checkpoint is continued instead (the fork was made earlier).
+``--fork-allow delta_z[,gamma_z,max_step_reward]`` lets the fork change these HL settings too
+(``runner.DIAGNOSTIC_CHANGES``): a diagnostic that continues a warm-up made under other HL settings.
 
 Parameters: params/trainer.yaml (defaults), then each ``--params-file`` (ROS format; sections
 ``trainer`` and ``/**``), then ``--set name=value`` (or ``--ros-args -p name:=value``). Schema,
@@ -47,6 +49,14 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         fork_from = rest[i + 1]
         rest = rest[:i] + rest[i + 2:]
+    allow: frozenset = frozenset()
+    if "--fork-allow" in rest:
+        i = rest.index("--fork-allow")
+        if i + 1 >= len(rest) or fork_from is None:
+            print("train_main: --fork-allow needs parameter names (NAME[,NAME]) and --fork-from", file=sys.stderr)
+            return 2
+        allow = frozenset(n.strip() for n in rest[i + 1].split(",") if n.strip())
+        rest = rest[:i] + rest[i + 2:]
     if rest:
         print(f"train_main: unexpected arguments {rest} (use --params-file F and --set name=value)", file=sys.stderr)
         return 2
@@ -64,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if fork_from is not None and not (cfg.resume and (Path(cfg.path("run_dir")) / CHECKPOINT_NAME).is_file()):
         try:
-            fork_run(fork_from, cfg)
+            fork_run(fork_from, cfg, allow=allow)
         except (CheckpointError, OSError) as e:
             print(f"train_main: --fork-from {fork_from}: {e}", file=sys.stderr)
             return 2

@@ -278,7 +278,7 @@ def test_train_main_fork_from_starts_at_the_source_then_resumes_its_own_checkpoi
     save_skill_checkpoint(ckpt, tiny_skill_model(spec, H=H), {"env_spec": spec.to_dict()})
     args = ["--params-file", "params/tasks/diagonal_maze.yaml", "--set", f"skill_checkpoint={ckpt}",
             "--set", "total_steps=60", "--set", "max_episode_steps=30", "--set", "hl_warmup_steps=20",
-            "--set", "learning_starts=10", "--set", "batch_size_hl=8", "--set", "batch_size_ll=8",
+            "--set", "policy_sync_interval=10", "--set", "learning_starts=10", "--set", "batch_size_hl=8", "--set", "batch_size_ll=8",
             "--set", "critic_hidden=[16, 16]", "--set", "eval_episodes=1", "--set", "log_interval=10",
             "--set", "tensorboard=false", "--set", "progress_interval_s=0", "--set", "resume=true"]
     assert main(args + ["--set", f"run_dir={tmp_path}/src", "--set", "warmup_checkpoint=true"]) == 0
@@ -297,6 +297,17 @@ def test_train_main_fork_from_starts_at_the_source_then_resumes_its_own_checkpoi
     assert "forked" not in capsys.readouterr().err
     assert main(args + ["--set", f"run_dir={tmp_path}/bad", "--set", "gamma_z=0.5", "--fork-from", str(warm)]) == 2
     assert "gamma_z" in capsys.readouterr().err
+    # --fork-allow: a diagnostic fork may change the named HL constants (SPiRL here, a looser delta_z)
+    diag = args + ["--set", f"run_dir={tmp_path}/diag", "--set", "algo=spirl", "--set", "delta_z=10.0",
+                   "--fork-from", str(warm)]
+    assert main(diag) == 2 and "delta_z" in capsys.readouterr().err  # not without being asked
+    assert main(diag + ["--fork-allow", "delta_z,lr_actor"]) == 2
+    assert "not ['lr_actor']" in capsys.readouterr().err  # an optimiser's lr lives in its saved state
+    assert main(diag + ["--fork-allow", "delta_z"]) == 0
+    assert "forked from" in capsys.readouterr().err
+    state = safe_torch_load(tmp_path / "diag" / "checkpoint.pt")
+    assert state["config"]["delta_z"] == 10.0 and state["config"]["algo"] == "spirl" and state["env_steps"] == 60
+    assert main(["--fork-allow", "delta_z"]) == 2  # needs --fork-from
 
 
 def test_checkpoints_written_before_a_parameter_existed_still_resume(tmp_path):

@@ -66,6 +66,11 @@ FORKABLE_CHANGES = frozenset({
     "delta_a", "log_sigma_a", "alpha_a_init", "qa_target", "ll_prior", "arrival_regulariser",
     "target_entropy_per_dim", "ll_updates_per_step", "batch_size_ll", "ll_policy_delay_steps",
 })
+# HL settings a diagnostic fork may change when asked to by name (``fork_state(allow=...)``, train_main
+# --fork-allow): constants of the HL update that no saved state holds (an optimiser's learning rate, say,
+# is in its state and would silently stay the source's). Such a run continues a warm-up made under other
+# HL settings, so it is a diagnostic, not one schedule.
+DIAGNOSTIC_CHANGES = frozenset({"delta_z", "gamma_z", "max_step_reward"})
 
 
 def eval_episode_seed(seed: int, episode: int) -> int:
@@ -272,15 +277,20 @@ def check_resumable(saved: dict, cfg: AlgoConfig) -> None:
         raise CheckpointMismatchError(f"cannot resume with a different configuration ({text})")
 
 
-def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model) -> dict:
+def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model, allow: frozenset = frozenset()) -> dict:
     """A checkpoint that continues ``source`` under ``cfg``: the LL learner and LL policies rebuilt from
     ``cfg``, all else kept. ``source``: a skill_critic checkpoint of the runner or the trainer node taken
     at the end of its HL warm-up (``warmup_checkpoint``); the result keeps its format.
 
     Refused (CheckpointMismatchError) unless the source is skill_critic and this run skill_critic or
     spirl (``_spirl_continuation``), the source stands exactly at the end of its warm-up with no LL update
-    made, and the configurations differ only in RESUMABLE_CHANGES and FORKABLE_CHANGES.
+    made, and the configurations differ only in RESUMABLE_CHANGES, FORKABLE_CHANGES and ``allow`` (a
+    subset of DIAGNOSTIC_CHANGES).
     """
+    if not set(allow) <= DIAGNOSTIC_CHANGES:
+        raise CheckpointMismatchError(
+            f"a fork may be allowed to change only {sorted(DIAGNOSTIC_CHANGES)} as well, not {sorted(set(allow) - DIAGNOSTIC_CHANGES)}")
+    allow = frozenset(allow)
     if not {"config", "env_steps", "learner"} <= set(source):
         raise CheckpointError(f"not a Stage 2 checkpoint (format {source.get('format')!r})")
     saved = AlgoConfig.saved_config(source["config"])
@@ -294,10 +304,10 @@ def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model) -> dict:
             f"a fork starts at the end of the HL warm-up: this checkpoint is at env step {steps} with "
             f"{source['learner']['ll']['updates']} LL updates, its warm-up ends at {saved['hl_warmup_steps']}")
     if cfg.algo == "spirl":
-        return _spirl_continuation(source, saved, cfg, spec, skill_model)
-    text = config_changes(saved, cfg, RESUMABLE_CHANGES | FORKABLE_CHANGES)
+        return _spirl_continuation(source, saved, cfg, spec, skill_model, allow)
+    text = config_changes(saved, cfg, RESUMABLE_CHANGES | FORKABLE_CHANGES | allow)
     if text:
-        raise CheckpointMismatchError(f"a fork may change only {sorted(FORKABLE_CHANGES)} ({text})")
+        raise CheckpointMismatchError(f"a fork may change only {sorted(FORKABLE_CHANGES | allow)} ({text})")
     now = cfg.to_dict()
     # seeded like the source, so with unchanged settings its LL is the source's, bit for bit
     fresh = Learner(cfg, spec, skill_model).state_dict(include_replay=False)
@@ -314,13 +324,13 @@ def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model) -> dict:
     return state
 
 
-def _spirl_continuation(source: dict, saved: dict, cfg: AlgoConfig, spec, skill_model) -> dict:
+def _spirl_continuation(source: dict, saved: dict, cfg: AlgoConfig, spec, skill_model, allow: frozenset) -> dict:
     """fork_state for a spirl run: the source's HL (policy, critic, temperature, optimisers), HL replay,
     update and sampling generators and episode in progress, with SPiRL's LL (the frozen decoder) and no LL
     learner or LL replay. Only the algorithm and the LL-only settings may differ from the source, and its
     warm-up must end on a policy sync point (skill_critic syncs the acting policies at the end of its
     warm-up as well, spirl only every ``policy_sync_interval`` steps)."""
-    text = config_changes(saved, cfg, RESUMABLE_CHANGES | FORKABLE_CHANGES | {"algo"})
+    text = config_changes(saved, cfg, RESUMABLE_CHANGES | FORKABLE_CHANGES | allow | {"algo"})
     if text:
         raise CheckpointMismatchError(f"a spirl fork of a skill_critic warm-up may change only its LL settings ({text})")
     if int(saved["hl_warmup_steps"]) % cfg.policy_sync_interval:
@@ -343,14 +353,15 @@ def _spirl_continuation(source: dict, saved: dict, cfg: AlgoConfig, spec, skill_
     return state
 
 
-def fork_run(source_path: str | Path, cfg: AlgoConfig, write: Callable[[str], None] = _stderr) -> Path:
+def fork_run(source_path: str | Path, cfg: AlgoConfig, write: Callable[[str], None] = _stderr,
+             allow: frozenset = frozenset()) -> Path:
     """Write ``<run_dir>/checkpoint.pt`` for a run that starts at the warm-up checkpoint ``source_path``
-    (fork_state), with the source's metrics.csv rows up to the fork (not its TensorBoard events);
-    ``run_training`` with ``resume=true`` then continues it. Returns the checkpoint path."""
+    (fork_state, with ``allow``), with the source's metrics.csv rows up to the fork (not its TensorBoard
+    events); ``run_training`` with ``resume=true`` then continues it. Returns the checkpoint path."""
     source_path = Path(source_path)
     source = safe_torch_load(source_path)
     env = make_task_env(cfg)
-    state = fork_state(source, cfg, env.spec, load_skill_model(cfg, env.spec))
+    state = fork_state(source, cfg, env.spec, load_skill_model(cfg, env.spec), allow)
     run_dir = Path(cfg.path("run_dir"))
     run_dir.mkdir(parents=True, exist_ok=True)
     ckpt = run_dir / CHECKPOINT_NAME
@@ -358,7 +369,8 @@ def fork_run(source_path: str | Path, cfg: AlgoConfig, write: Callable[[str], No
     src_csv, dst_csv = source_path.parent / "metrics.csv", run_dir / "metrics.csv"
     if src_csv.is_file() and src_csv.resolve() != dst_csv.resolve():
         shutil.copyfile(src_csv, dst_csv)  # run_training's resume drops the rows after the fork
-    write(f"[{cfg.algo} {cfg.task}] forked from {source_path} at env step {state['env_steps']}")
+    changed = f" (diagnostic: {', '.join(f'{k}={getattr(cfg, k)}' for k in sorted(allow))})" if allow else ""
+    write(f"[{cfg.algo} {cfg.task}] forked from {source_path} at env step {state['env_steps']}{changed}")
     return ckpt
 
 
