@@ -50,7 +50,7 @@ from benchmarks.experiments import DEFAULT_RUNS_ROOT, DONE_NAME, atomic_write_js
 
 PIPELINE_GRAPH = "ros-graph"
 LABELS = {"skill_critic": "Skill-Critic", "spirl": "SPiRL", "reskill": "ReSkill", "sac": "SAC", "bc_sac": "BC+SAC"}
-# one colour per variant in every figure (the trajectory plots draw SPiRL orange and Skill-Critic green)
+# one colour per variant in every figure (variant_colours): SPiRL orange, Skill-Critic green
 COLOURS = {"spirl": "tab:orange", "skill_critic": "tab:green", "reskill": "tab:blue", "sac": "tab:red",
            "bc_sac": "tab:purple"}
 SPARE_COLOURS = ("tab:brown", "tab:pink", "tab:gray", "tab:olive", "tab:cyan", "black")
@@ -274,8 +274,7 @@ def plot_curves(groups: dict, task: str, path: Path, title: str) -> Path:
 
     warmups = sorted({r.warmup_steps for (t, _, _), runs in groups.items() if t == task for r in runs
                       if r.warmup_steps})
-    spare = iter(SPARE_COLOURS * 4)
-    colour = {v: COLOURS.get(v) or next(spare) for v in sorted({v for (t, v, _) in groups if t == task})}
+    colour = variant_colours(groups, task)
     fig, axes = plt.subplots(1, len(CURVE_PANELS), figsize=(5.2 * len(CURVE_PANELS), 3.8))
     for ax, (key, name) in zip(axes, CURVE_PANELS):
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k" if x else "0"))
@@ -420,6 +419,13 @@ def demo_diagonal_share(dataset_path: Path, episodes: int = 200) -> float:
     return float(np.average(shares, weights=lengths)) if shares else math.nan
 
 
+def variant_colours(groups: dict, task: str) -> dict[str, str]:
+    """The colour of each variant of ``task``: COLOURS for the algorithms' own names, spare colours for
+    the others, so a variant looks the same in the curves and the trajectory plots of every report."""
+    spare = iter(SPARE_COLOURS * 4)
+    return {v: COLOURS.get(v) or next(spare) for v in sorted({v for (t, v, _) in groups if t == task})}
+
+
 def plot_trajectories(groups: dict, task: str, variants: Sequence[str], out_dir: Path,
                       rollouts: list | None = None, trajectories: dict | None = None) -> list[Path]:
     """One PNG per seed with the final policies of ``variants``; appends (task, label, seed, return,
@@ -440,8 +446,9 @@ def plot_trajectories(groups: dict, task: str, variants: Sequence[str], out_dir:
                 if kept is not None or (r.dir / "checkpoint.pt").is_file():
                     by_seed[r.seed].append((label(variant, pipe), r, kept))
     paths = []
+    colour = variant_colours(groups, task)
     for seed, items in sorted(by_seed.items()):
-        trajs, labels = [], []
+        trajs, labels, colours = [], [], []
         for name, r, kept in sorted(items, key=lambda x: variants.index(x[1].variant) if x[1].variant in variants else 0):
             xy, ret = kept if kept is not None else final_policy_trajectory(r.dir)
             if trajectories is not None:
@@ -451,12 +458,13 @@ def plot_trajectories(groups: dict, task: str, variants: Sequence[str], out_dir:
             arrived = np.nonzero(to_goal <= goal_radius(task))[0]
             diag = diagonal_share(xy[: arrived[0] + 1] if len(arrived) else xy)  # the way there, not the stay
             trajs.append(xy)
+            colours.append(colour[r.variant])
             labels.append(f"{name}, return {ret:.0f}, closest {closest:.1f} m to goal, diagonal {100 * diag:.0f} %")
             if rollouts is not None:
                 rollouts.append((task, name, seed, ret, closest, diag))
         paths.append(plot_layout(layout, trajs, labels, out_dir / f"trajectories_{task}_s{seed}.png",
                                  title=f"{task}: final deterministic policies, seed {seed}",
-                                 goal_radius=goal_radius(task)))
+                                 goal_radius=goal_radius(task), colours=colours))
     return paths
 
 

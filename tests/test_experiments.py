@@ -394,3 +394,14 @@ def test_diagonal_share_separates_right_angles_from_diagonal_motion():
     # standing still or too short: no heading at all
     assert np.isnan(report.diagonal_share(np.zeros((50, 2))))
     assert np.isnan(report.diagonal_share(diagonal[:5]))
+
+
+def test_a_variant_has_one_colour_in_every_report():
+    """Curves and trajectory plots colour a variant alike: the algorithms' fixed colours (SPiRL orange,
+    Skill-Critic green), spare colours for other variant names, whatever the report's variant order."""
+    groups = {("diagonal_maze", v, "in-process"): [] for v in ("spirl", "skill_critic", "sc_fork_x", "aaa")}
+    groups[("curvy_tunnel", "zzz", "in-process")] = []
+    colours = report.variant_colours(groups, "diagonal_maze")
+    assert colours["spirl"] == "tab:orange" and colours["skill_critic"] == "tab:green"
+    assert set(colours) == {"spirl", "skill_critic", "sc_fork_x", "aaa"}
+    assert len(set(colours.values())) == 4 and colours["aaa"] in report.SPARE_COLOURS

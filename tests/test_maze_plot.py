@@ -16,6 +16,22 @@ def test_plot_layout_writes_png(tmp_path):
         plot_layout(lay, [xy], ["a", "b"], tmp_path / "q.png")
     with pytest.raises(ValueError, match=r"\(T, 2\)"):
         plot_layout(lay, [np.zeros(5)], ["a"], tmp_path / "q.png")
+    with pytest.raises(ValueError, match="colours"):
+        plot_layout(lay, [xy], ["a"], tmp_path / "q.png", colours=["red", "blue"])
+
+
+def test_plot_layout_draws_each_trajectory_in_its_given_colour(tmp_path):
+    import matplotlib.image
+
+    lay = builtin_layout("curvy_tunnel")
+    xy = np.linspace(lay.cell_to_xy(lay.start), lay.cell_to_xy(lay.goal), 50)
+
+    def has(path, rgb):  # some pixel within a small distance of the colour
+        img = matplotlib.image.imread(path)[..., :3]
+        return bool((np.abs(img - np.array(rgb)).max(axis=-1) < 0.05).any())
+    out = plot_layout(lay, [xy], ["a"], tmp_path / "m.png", colours=["#ff00ff"])
+    assert has(out, (1.0, 0.0, 1.0))
+    assert not has(plot_layout(lay, [xy], ["a"], tmp_path / "d.png"), (1.0, 0.0, 1.0))  # default cycle
 
 
 def test_plot_cli_from_npz_and_planner(tmp_path):

@@ -21,8 +21,9 @@ from sim_bridge.maze.layout import Layout
 
 def plot_layout(layout: Layout, trajectories: Sequence[np.ndarray] = (), labels: Sequence[str] | None = None,
                 path: str | os.PathLike = "maze.png", goal_radius: float = 1.0, title: str | None = None,
-                dpi: int = 120) -> Path:
-    """Draw walls, start, goal (with its reward radius) and trajectories ((T, 2) world xy) to a PNG."""
+                dpi: int = 120, colours: Sequence[str] | None = None) -> Path:
+    """Draw walls, start, goal (with its reward radius) and trajectories ((T, 2) world xy) to a PNG;
+    ``colours``: one matplotlib colour per trajectory (default: the colour cycle from its second entry)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -41,12 +42,15 @@ def plot_layout(layout: Layout, trajectories: Sequence[np.ndarray] = (), labels:
     sx, sy = layout.cell_to_xy(layout.start)
     gx, gy = layout.cell_to_xy(layout.goal)
     ax.add_patch(Circle((gx, gy), goal_radius, color="tab:green", alpha=0.25, lw=0))
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for i, (xy, lab) in enumerate(zip(trajectories, labels)):
+    if colours is None:
+        cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+        colours = [cycle[(i + 1) % len(cycle)] for i in range(len(trajectories))]
+    if len(colours) != len(trajectories):
+        raise ValueError(f"plot_layout: {len(trajectories)} trajectories but {len(colours)} colours")
+    for i, (xy, lab, c) in enumerate(zip(trajectories, labels, colours)):
         xy = np.asarray(xy, float)
         if xy.ndim != 2 or xy.shape[1] < 2:
             raise ValueError(f"plot_layout: trajectory {i} must be (T, 2), got shape {xy.shape}")
-        c = colours[(i + 1) % len(colours)]
         ax.plot(xy[:, 0], xy[:, 1], "-", color=c, lw=1.6, label=f"{lab} ({len(xy)} steps)")
         ax.plot(xy[-1, 0], xy[-1, 1], "o", color=c, ms=4)
     ax.plot(sx, sy, marker="s", color="tab:blue", ms=9, ls="none", label="start")
