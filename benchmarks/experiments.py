@@ -383,10 +383,11 @@ def last_csv_step(path: Path) -> int:
 
 
 def checkpoint_steps(path: Path) -> int:
-    """env_steps stored in a runner checkpoint (loaded with weights_only=True)."""
+    """env_steps stored in a runner checkpoint (loaded with weights_only=True, memory-mapped: the harness
+    asks this of every unfinished run, and their replay buffers are hundreds of MB)."""
     from skill_critic_ros.core.io import safe_torch_load
 
-    return int(safe_torch_load(path)["env_steps"])
+    return int(safe_torch_load(path, mmap=True)["env_steps"])
 
 
 # ----------------------------------------------------------------------------------------------------

@@ -31,6 +31,15 @@ def _usage() -> str:
     return "\n".join(lines)
 
 
+def _take_option(rest: list[str], flag: str) -> tuple[str | None, list[str]]:
+    """(the value after ``flag`` in ``rest``: None if the flag is absent, "" if it has no value, ``rest``
+    without the two)."""
+    if flag not in rest:
+        return None, rest
+    i = rest.index(flag)
+    return (rest[i + 1] if i + 1 < len(rest) else ""), rest[:i] + rest[i + 2:]
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     try:
@@ -41,22 +50,15 @@ def main(argv: list[str] | None = None) -> int:
     if "-h" in rest or "--help" in rest:
         print(_usage())
         return 0
-    fork_from = None
-    if "--fork-from" in rest:
-        i = rest.index("--fork-from")
-        if i + 1 >= len(rest):
-            print("train_main: --fork-from needs a checkpoint path", file=sys.stderr)
-            return 2
-        fork_from = rest[i + 1]
-        rest = rest[:i] + rest[i + 2:]
-    allow: frozenset = frozenset()
-    if "--fork-allow" in rest:
-        i = rest.index("--fork-allow")
-        if i + 1 >= len(rest) or fork_from is None:
-            print("train_main: --fork-allow needs parameter names (NAME[,NAME]) and --fork-from", file=sys.stderr)
-            return 2
-        allow = frozenset(n.strip() for n in rest[i + 1].split(",") if n.strip())
-        rest = rest[:i] + rest[i + 2:]
+    fork_from, rest = _take_option(rest, "--fork-from")
+    allow_text, rest = _take_option(rest, "--fork-allow")
+    if fork_from == "":
+        print("train_main: --fork-from needs a checkpoint path", file=sys.stderr)
+        return 2
+    if allow_text == "" or (allow_text is not None and fork_from is None):
+        print("train_main: --fork-allow needs parameter names (NAME[,NAME]) and --fork-from", file=sys.stderr)
+        return 2
+    allow = frozenset(n.strip() for n in (allow_text or "").split(",") if n.strip())
     if rest:
         print(f"train_main: unexpected arguments {rest} (use --params-file F and --set name=value)", file=sys.stderr)
         return 2

@@ -35,12 +35,13 @@ def atomic_torch_save(obj: Any, path: str | os.PathLike) -> Path:
     return path
 
 
-def safe_torch_load(path: str | os.PathLike) -> Any:
-    """torch.load with weights_only=True (tensors and plain containers only), mapped to CPU."""
+def safe_torch_load(path: str | os.PathLike, mmap: bool = False) -> Any:
+    """torch.load with weights_only=True (tensors and plain containers only), mapped to CPU; with ``mmap``
+    the tensors stay in the file until read (cheap when only a counter of a large checkpoint is wanted)."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint not found: {path}")
     try:
-        return torch.load(path, map_location="cpu", weights_only=True)
+        return torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
     except Exception as e:  # corrupted file or a non-weights payload
         raise CheckpointError(f"cannot load checkpoint {path}: {e}") from e

@@ -303,14 +303,21 @@ def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model, allow: frozense
         raise CheckpointMismatchError(
             f"a fork starts at the end of the HL warm-up: this checkpoint is at env step {steps} with "
             f"{source['learner']['ll']['updates']} LL updates, its warm-up ends at {saved['hl_warmup_steps']}")
-    if cfg.algo == "spirl":
-        return _spirl_continuation(source, saved, cfg, spec, skill_model, allow)
-    text = config_changes(saved, cfg, RESUMABLE_CHANGES | FORKABLE_CHANGES | allow)
+    changeable = FORKABLE_CHANGES | allow | ({"algo"} if cfg.algo == "spirl" else frozenset())
+    text = config_changes(saved, cfg, RESUMABLE_CHANGES | changeable)
     if text:
-        raise CheckpointMismatchError(f"a fork may change only {sorted(FORKABLE_CHANGES | allow)} ({text})")
+        raise CheckpointMismatchError(f"a fork may change only {sorted(changeable)} ({text})")
+    if cfg.algo == "spirl" and int(saved["hl_warmup_steps"]) % cfg.policy_sync_interval:
+        # skill_critic syncs the acting policies at the end of its warm-up as well, spirl only every
+        # policy_sync_interval steps
+        raise CheckpointMismatchError(
+            f"a spirl fork needs the source's warm-up ({saved['hl_warmup_steps']} steps) to end on a policy "
+            f"sync point (policy_sync_interval {cfg.policy_sync_interval}), or its acting HL would differ")
     now = cfg.to_dict()
     # seeded like the source, so with unchanged settings its LL is the source's, bit for bit
     fresh = Learner(cfg, spec, skill_model).state_dict(include_replay=False)
+    if cfg.algo == "spirl":
+        return _spirl_continuation(source, now, fresh)
     state = dict(source, config=now)
     learner = dict(source["learner"], config=now, ll=fresh["ll"])
     learner["agent"] = dict(learner["agent"])
@@ -324,21 +331,10 @@ def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model, allow: frozense
     return state
 
 
-def _spirl_continuation(source: dict, saved: dict, cfg: AlgoConfig, spec, skill_model, allow: frozenset) -> dict:
-    """fork_state for a spirl run: the source's HL (policy, critic, temperature, optimisers), HL replay,
-    update and sampling generators and episode in progress, with SPiRL's LL (the frozen decoder) and no LL
-    learner or LL replay. Only the algorithm and the LL-only settings may differ from the source, and its
-    warm-up must end on a policy sync point (skill_critic syncs the acting policies at the end of its
-    warm-up as well, spirl only every ``policy_sync_interval`` steps)."""
-    text = config_changes(saved, cfg, RESUMABLE_CHANGES | FORKABLE_CHANGES | allow | {"algo"})
-    if text:
-        raise CheckpointMismatchError(f"a spirl fork of a skill_critic warm-up may change only its LL settings ({text})")
-    if int(saved["hl_warmup_steps"]) % cfg.policy_sync_interval:
-        raise CheckpointMismatchError(
-            f"a spirl fork needs the source's warm-up ({saved['hl_warmup_steps']} steps) to end on a policy "
-            f"sync point (policy_sync_interval {cfg.policy_sync_interval}), or its acting HL would differ")
-    now = cfg.to_dict()
-    fresh = Learner(cfg, spec, skill_model).state_dict(include_replay=False)
+def _spirl_continuation(source: dict, now: dict, fresh: dict) -> dict:
+    """fork_state for a spirl run (config ``now``, a new spirl learner's state ``fresh``): the source's
+    HL (policy, critic, temperature, optimisers), HL replay, update and sampling generators and episode
+    in progress, with SPiRL's LL (the frozen decoder) and no LL learner or LL replay."""
     src = source["learner"]
     learner = dict(fresh, hl=src["hl"], gen=src["gen"], replay_hl=src["replay_hl"],
                    env_steps=src["env_steps"], bc_done=src["bc_done"])
