@@ -15,6 +15,15 @@ one table row:
 - alpha_z and the HL policy's KL to the skill prior on those states.
 
 A critic far above the returns that followed, or above the largest possible return, overestimates.
+
+A second table looks at the route: the way to the goal of the newest ``--route-episodes`` episodes of
+the buffer that reached it (their HL transitions up to the first rewarded one). On those states it
+compares Q^z of the skills that were taken there (and led to the goal) with Q^z of the final HL
+policy's own choice (its squashed mean), and how often the critic ranks the policy's skill above the
+route's. The policy is trained to maximise Q^z, so even a right critic ranks it a little higher (a
+median gap of about 1 in runs that keep reaching the goal, BENCHMARKS.md). A large gap while the policy
+no longer reaches the goal means the critic values the policy's skills above the ones its data shows
+working: the policy follows the critic's error.
 """
 from __future__ import annotations
 
@@ -48,6 +57,23 @@ def returns_within_episode(reward: np.ndarray, ends: np.ndarray, gamma: float) -
     return out
 
 
+def route_rows(reward: np.ndarray, ends: np.ndarray, episodes: int) -> tuple[np.ndarray, int]:
+    """(row indices of the way to the goal, episodes used): for the newest ``episodes`` episodes with
+    any reward, their rows from the episode's start up to and including its first rewarded row."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    start = np.r_[0, np.flatnonzero(ends)[:-1] + 1]
+    stop = np.flatnonzero(ends) + 1
+    rows = []
+    for a, b in zip(start[::-1], stop[::-1]):
+        hit = np.flatnonzero(reward[a:b] > 0)
+        if len(hit):
+            rows.append(np.arange(a, a + hit[0] + 1))
+            if len(rows) == episodes:
+                break
+    return (np.concatenate(rows[::-1]) if rows else np.zeros(0, int)), len(rows)
+
+
 def open_run(path: Path, overrides: dict | None = None):
     """(checkpoint path, state, AlgoConfig, a Learner built from it, HL replay state) of a finished run;
     ``overrides`` change parameters of its config. The Learner has the run's initial networks: load
@@ -66,7 +92,7 @@ def open_run(path: Path, overrides: dict | None = None):
     return ckpt, state, cfg, Learner(cfg, env.spec, load_skill_model(cfg, env.spec)), rep
 
 
-def check_run(path: Path, last: int, max_step_reward: float) -> dict:
+def check_run(path: Path, last: int, max_step_reward: float, route_episodes: int = 20) -> dict:
     from skill_critic_ros.core.distributions import diag_gaussian_kl
     from skill_critic_ros.core.targets import return_bound
 
@@ -85,12 +111,22 @@ def check_run(path: Path, last: int, max_step_reward: float) -> dict:
         q = hl.critic.min_q(d["obs"][sl], d["z"][sl]).numpy()
         _, mu, log_std = hl.policy.sample(d["obs"][sl], None, deterministic=True)
         kl = diag_gaussian_kl(mu, log_std, *hl.prior_dist(d["obs"][sl])).numpy()
+        rows, n_route = route_rows(reward, ends, route_episodes)
+        idx = torch.as_tensor(rows, dtype=torch.long)
+        z_policy, _, _ = hl.policy.sample(d["obs"][idx], None, deterministic=True)  # squash(mean)
+        q_taken = hl.critic.min_q(d["obs"][idx], d["z"][idx]).numpy()
+        q_policy = hl.critic.min_q(d["obs"][idx], z_policy).numpy()
     H = learner.H
+    route = {"route_episodes": n_route, "route_rows": len(rows)}
+    if len(rows):
+        gap = q_policy - q_taken
+        route.update(q_taken=float(q_taken.mean()), q_policy=float(q_policy.mean()), g_route=float(g[rows].mean()),
+                     policy_preferred=float((gap > 0).mean()), gap_quartiles=np.percentile(gap, [25, 50, 75]).tolist())
     return {
         "run": str(path), "algo": cfg.algo, "seed": cfg.seed, "env_steps": int(state["env_steps"]), "n": n,
         "rewarded": int((reward > 0).sum()), "last": sl.stop - sl.start, "rewarded_last": int((reward[sl] > 0).sum()),
         "q": float(q.mean()), "g": float(g[sl].mean()), "bound": return_bound(max_step_reward, cfg.gamma_z, H),
-        "alpha_z": float(hl.alpha), "kl_z": float(kl.mean()),
+        "alpha_z": float(hl.alpha), "kl_z": float(kl.mean()), **route,
     }
 
 
@@ -99,16 +135,31 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("runs", nargs="+", type=Path, help="run directories or checkpoint.pt files")
     ap.add_argument("--last", type=int, default=2000, help="the newest HL transitions to check (default 2000)")
     ap.add_argument("--max-step-reward", type=float, default=1.0, help="largest reward of one env step")
+    ap.add_argument("--route-episodes", type=int, default=20,
+                    help="the newest episodes that reached the goal, whose way there the route table checks")
     args = ap.parse_args(argv)
+    if args.last < 1 or args.route_episodes < 1:
+        ap.error("--last and --route-episodes must be >= 1")
     torch.set_num_threads(1)
+    results = [check_run(path, args.last, args.max_step_reward, args.route_episodes) for path in args.runs]
     print("| run | algo | seed | env steps | rewarded HL transitions (all) | rewarded (newest) | "
           "Q^z on the newest (mean) | return that followed (mean) | largest possible return | alpha_z / KL_z |")
     print("|---|---|---|---|---|---|---|---|---|---|")
-    for path in args.runs:
-        r = check_run(path, args.last, args.max_step_reward)
+    for r in results:
         print(f"| {r['run']} | {r['algo']} | {r['seed']} | {r['env_steps']} | {r['rewarded']} of {r['n']} | "
               f"{r['rewarded_last']} of {r['last']} | {r['q']:.0f} | {r['g']:.1f} | {r['bound']:.0f} | "
               f"{r['alpha_z']:.3g} / {r['kl_z']:.1f} |")
+    print("\n| run | episodes at the goal used | route HL transitions | Q^z of the skills taken (mean) | "
+          "Q^z of the policy's skills (mean) | return that followed (mean) | policy's skill ranked higher | "
+          "Q^z(policy's) - Q^z(taken): quartiles |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in results:
+        if r["route_rows"]:
+            print(f"| {r['run']} | {r['route_episodes']} | {r['route_rows']} | {r['q_taken']:.0f} | "
+                  f"{r['q_policy']:.0f} | {r['g_route']:.1f} | {100 * r['policy_preferred']:.0f} % | "
+                  + " / ".join(f"{x:.1f}" for x in r["gap_quartiles"]) + " |")
+        else:
+            print(f"| {r['run']} | 0 | 0 | - | - | - | - | - |")
     return 0
 
 

@@ -350,12 +350,49 @@ def test_critic_check_compares_q_with_the_returns_that_followed(tiny, capsys):
     assert ends.tolist() == [False, False, True, False, True]
     g = critic_check.returns_within_episode(np.array([1.0, 0.0, 2.0, 0.0, 4.0]), ends, 0.5)
     assert g.tolist() == pytest.approx([1 + 0.25 * 2, 1.0, 2.0, 2.0, 4.0])
+    # the route: the newest episodes with a reward, each from its start to its first rewarded row
+    reward = np.array([0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 2.0, 0.0])
+    ends = np.array([False, False, True, False, True, False, False, True])  # episodes 0-2, 3-4, 5-7
+    rows, n = critic_check.route_rows(reward, ends, episodes=5)
+    assert rows.tolist() == [0, 1, 5, 6] and n == 2
+    rows, n = critic_check.route_rows(reward, ends, episodes=1)  # the newest only
+    assert rows.tolist() == [5, 6] and n == 1
+    rows, n = critic_check.route_rows(np.zeros(8), ends, episodes=5)
+    assert len(rows) == 0 and n == 0
+    with pytest.raises(ValueError, match="episodes must be >= 1"):
+        critic_check.route_rows(reward, ends, episodes=0)
     run = tiny["runs"]["skill_critic"]
     r = critic_check.check_run(run, last=20, max_step_reward=1.0)  # 300 env steps: 30 skills
     assert r["algo"] == "skill_critic" and r["env_steps"] == 300 and r["last"] == 20 and r["n"] == 30
     assert r["bound"] == pytest.approx(10 / (1 - 0.99)) and np.isfinite(r["q"]) and r["g"] >= 0
+    assert r["route_episodes"] == 0 and r["route_rows"] == 0  # 300 steps in a maze: no reward yet
     assert critic_check.main([str(run), "--last", "20"]) == 0
-    assert f"| {run} | skill_critic | 0 | 300 |" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert f"| {run} | skill_critic | 0 | 300 |" in out and f"| {run} | 0 | 0 | - |" in out
+    # the same run with a reward planted at its 5th skill: the route is skills 0-4 of the one episode
+    import torch
+
+    from skill_critic_ros.core.io import safe_torch_load
+    from skill_critic_ros.core.runner import CHECKPOINT_NAME
+
+    state = safe_torch_load(run / CHECKPOINT_NAME)
+    state["learner"]["replay_hl"]["data"]["reward"][4] = 3.0
+    planted = tiny["tmp"] / "planted.pt"
+    torch.save(state, planted)
+    r = critic_check.check_run(planted, last=20, max_step_reward=1.0, route_episodes=20)
+    assert r["route_episodes"] == 1 and r["route_rows"] == 5
+    assert r["g_route"] == pytest.approx(np.mean([3.0 * 0.99 ** (4 - i) for i in range(5)]), rel=1e-5)
+    _, _, _, learner, rep = critic_check.open_run(planted)
+    learner.load_state_dict(state["learner"])
+    obs, z = rep["data"]["obs"][:5], rep["data"]["z"][:5]
+    with torch.no_grad():
+        q_taken = learner.hl.critic.min_q(obs, z)
+        q_policy = learner.hl.critic.min_q(obs, learner.hl.policy.sample(obs, None, deterministic=True)[0])
+    assert r["q_taken"] == pytest.approx(float(q_taken.mean()), rel=1e-5)
+    assert r["q_policy"] == pytest.approx(float(q_policy.mean()), rel=1e-5)
+    assert r["policy_preferred"] == pytest.approx(float((q_policy > q_taken).float().mean()))
+    assert critic_check.main([str(planted), "--route-episodes", "1"]) == 0
+    assert f"| {planted} | 1 | 5 |" in capsys.readouterr().out
     with pytest.raises(ValueError, match="no HL replay"):
         critic_check.check_run(tiny["runs"]["sac"], last=10, max_step_reward=1.0)
 

@@ -12,3 +12,10 @@ seeds: [0, 1, 2]
 variants:
   - {name: skill_critic, task: diagonal_maze, algo: skill_critic, set: {warmup_checkpoint: true}}
   - {name: spirl, task: diagonal_maze, algo: spirl, fork_from: skill_critic}
+  # Diagnostic of the alpha_z cause (BENCHMARKS.md, "Results: paired"): the same pair with the HL's target
+  # divergence delta_z = 10 nats from step 0 (default 1, the reference's maze value). Before the first reward
+  # alpha_z collapses and the HL finds the route far from the skill prior (KL_z 4-50); dual descent back to
+  # delta_z = 1 then takes the route away. Here both methods may stay 10 nats from the prior, warm-up included.
+  #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --variants skill_critic_dz10 spirl_dz10
+  - {name: skill_critic_dz10, task: diagonal_maze, algo: skill_critic, set: {warmup_checkpoint: true, delta_z: 10.0}}
+  - {name: spirl_dz10, task: diagonal_maze, algo: spirl, fork_from: skill_critic_dz10, set: {delta_z: 10.0}}
