@@ -310,6 +310,74 @@ def plot_curves(groups: dict, task: str, path: Path, title: str) -> Path:
     return path
 
 
+# The HL's side of a run (issue 6's cause hunt): does the temperature collapse before the first reward,
+# how far does the HL go from the skill prior, and does its critic grow on unrewarded data?
+HL_PANELS = (("episode/success", "training episodes at the goal\n(share of the last {n})", "linear"),
+             ("hl/alpha", "alpha_z", "log"), ("hl/kl", "KL_z to the skill prior (nats)", "log"),
+             ("hl/q", "Q^z (batch mean)", "linear"))
+SUCCESS_WINDOW = 10  # training episodes in the moving share of HL_PANELS' first panel
+
+
+def moving_share(values: np.ndarray, window: int) -> np.ndarray:
+    """The share of the last ``window`` values (fewer at the start) that are > 0."""
+    hit = np.cumsum(np.r_[0.0, (np.asarray(values) > 0).astype(float)])
+    i = np.arange(1, len(values) + 1)
+    lo = np.maximum(0, i - window)
+    return (hit[i] - hit[lo]) / (i - lo)
+
+
+def plot_hl_dynamics(groups: dict, task: str, out_dir: Path, title: str) -> list[Path]:
+    """One PNG per seed with the HL's metrics of every hierarchical run of ``task`` against env steps:
+    goal-reaching share of the training episodes, alpha_z, KL_z and Q^z (``HL_PANELS``). A fork shares
+    its source's curves up to the fork point (its metrics.csv starts with the source's rows)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from matplotlib.ticker import FuncFormatter
+
+    by_seed: dict[int, list[tuple[str, str, RunData]]] = defaultdict(list)
+    for (t, variant, pipe), runs in groups.items():
+        if t == task:
+            for r in runs:
+                if len(r.series("hl/alpha")[0]):  # hierarchical runs only
+                    by_seed[r.seed].append((variant, pipe, r))
+    colour = variant_colours(groups, task)
+    paths = []
+    for seed, items in sorted(by_seed.items()):
+        fig, axes = plt.subplots(2, 2, figsize=(11.5, 7.2))
+        axes = axes.ravel()
+        for ax, (key, name, scale) in zip(axes, HL_PANELS):
+            ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k" if x else "0"))
+            for variant, pipe, r in sorted(items, key=lambda x: x[0]):
+                steps, v = r.series(key)
+                if key == "episode/success":
+                    v = moving_share(v, SUCCESS_WINDOW)
+                elif scale == "log":
+                    keep = v > 0  # KL 0 at a policy equal to its prior: nothing to draw on a log axis
+                    steps, v = steps[keep], v[keep]
+                style = "-" if pipe == "in-process" else "--"
+                ax.plot(steps, v, style, color=colour[variant], lw=1.2, label=label(variant, pipe))
+            for w in sorted({r.warmup_steps for _, _, r in items if r.warmup_steps}):
+                ax.axvline(w, color="0.5", ls="--", lw=1)
+            ax.set_yscale(scale)
+            ax.set_xlabel("env steps")
+            ax.set_ylabel(name.format(n=SUCCESS_WINDOW))
+            ax.grid(alpha=0.3)
+        axes[0].set_ylim(-0.05, 1.05)
+        axes[0].legend(fontsize=8)
+        fig.suptitle(f"{title}: {task}, seed {seed}\nthe HL's temperature, divergence and value "
+                     "(dashed: end of HL warm-up)")
+        fig.tight_layout()
+        path = out_dir / f"hl_{task}_s{seed}.png"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
 # ----------------------------------------------------------------------------------------------------
 # Trajectories of the final policies
 # ----------------------------------------------------------------------------------------------------
@@ -654,6 +722,8 @@ def main(argv: list[str] | None = None) -> int:
     groups = group(runs)
     tasks = sorted({t for t, _, _ in groups})
     figures = [plot_curves(groups, t, out / f"curves_{t}.png", f"{name} ({args.budget})") for t in tasks]
+    for t in tasks:
+        figures += plot_hl_dynamics(groups, t, out, f"{name} ({args.budget})")
     rollouts: list = []
     trajectories: dict = {}
     if not args.no_trajectories:

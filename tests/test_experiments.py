@@ -149,6 +149,12 @@ def test_definitions_are_checked(tmp_path):
             experiments.load_experiment(str(f)).budget("a")
 
 
+def test_moving_share_counts_the_last_window():
+    v = np.array([0.0, 1.0, 1.0, 0.0, 0.0, 1.0])
+    assert report.moving_share(v, 2).tolist() == pytest.approx([0.0, 0.5, 1.0, 0.5, 0.0, 0.5])
+    assert report.moving_share(v, 10).tolist() == pytest.approx([0, 1 / 2, 2 / 3, 2 / 4, 2 / 5, 3 / 6])
+
+
 def test_report_writes_curves_trajectories_and_table(tiny):
     tmp = tiny["tmp"]
     # a run dir as the trainer node leaves it: metrics.csv + checkpoint (config inside), no harness files
@@ -162,7 +168,7 @@ def test_report_writes_curves_trajectories_and_table(tiny):
     args = ["--experiment", str(tiny["exp"]), "--budget", "tiny", "--root", str(tiny["root"]), "--out", str(out),
             "--benchmarks-md", str(md), "--extra-run", str(graph)]
     assert report.main(args) == 0
-    for png in ("curves_diagonal_maze.png", "trajectories_diagonal_maze_s0.png"):
+    for png in ("curves_diagonal_maze.png", "trajectories_diagonal_maze_s0.png", "hl_diagonal_maze_s0.png"):
         assert (out / png).is_file() and (out / png).read_bytes()[:4] == b"\x89PNG"
     text = md.read_text()
     assert "intro kept" in text
