@@ -21,7 +21,7 @@ the buffer that reached it (their HL transitions up to the first rewarded one). 
 compares Q^z of the skills that were taken there (and led to the goal) with Q^z of the final HL
 policy's own choice (its squashed mean), and how often the critic ranks the policy's skill above the
 route's. The policy is trained to maximise Q^z, so even a right critic ranks it a little higher (a
-median gap of about 1 in runs that keep reaching the goal, BENCHMARKS.md). A large gap while the policy
+median gap below 1 in runs that keep reaching the goal, BENCHMARKS.md). A large gap while the policy
 no longer reaches the goal means the critic values the policy's skills above the ones its data shows
 working: the policy follows the critic's error.
 """
