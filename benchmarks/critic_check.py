@@ -107,12 +107,12 @@ def check_run(path: Path, last: int, max_step_reward: float, route_episodes: int
     learner.load_state_dict(state["learner"])
     hl = learner.hl
     sl = slice(max(0, n - last), n)
+    rows, n_route = route_rows(reward, ends, route_episodes)
+    idx = torch.as_tensor(rows, dtype=torch.long)
     with torch.no_grad():
         q = hl.critic.min_q(d["obs"][sl], d["z"][sl]).numpy()
         _, mu, log_std = hl.policy.sample(d["obs"][sl], None, deterministic=True)
         kl = diag_gaussian_kl(mu, log_std, *hl.prior_dist(d["obs"][sl])).numpy()
-        rows, n_route = route_rows(reward, ends, route_episodes)
-        idx = torch.as_tensor(rows, dtype=torch.long)
         z_policy, _, _ = hl.policy.sample(d["obs"][idx], None, deterministic=True)  # squash(mean)
         q_taken = hl.critic.min_q(d["obs"][idx], d["z"][idx]).numpy()
         q_policy = hl.critic.min_q(d["obs"][idx], z_policy).numpy()

@@ -264,6 +264,11 @@ CURVE_PANELS = (("eval/return", "evaluation return"), ("eval/time_to_goal", "eva
                 ("episode/return", "training episode return"))
 
 
+def kilo_steps(x: float, _pos=None) -> str:
+    """An env-step axis tick: 250000 -> "250k" (matplotlib FuncFormatter)."""
+    return f"{x / 1000:g}k" if x else "0"
+
+
 def plot_curves(groups: dict, task: str, path: Path, title: str) -> Path:
     import matplotlib
 
@@ -277,7 +282,7 @@ def plot_curves(groups: dict, task: str, path: Path, title: str) -> Path:
     colour = variant_colours(groups, task)
     fig, axes = plt.subplots(1, len(CURVE_PANELS), figsize=(5.2 * len(CURVE_PANELS), 3.8))
     for ax, (key, name) in zip(axes, CURVE_PANELS):
-        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k" if x else "0"))
+        ax.xaxis.set_major_formatter(FuncFormatter(kilo_steps))
         drawn = 0
         for (t, variant, pipe), runs in groups.items():
             if t != task:
@@ -349,7 +354,7 @@ def plot_hl_dynamics(groups: dict, task: str, out_dir: Path, title: str) -> list
         fig, axes = plt.subplots(2, 2, figsize=(11.5, 7.2))
         axes = axes.ravel()
         for ax, (key, name, scale) in zip(axes, HL_PANELS):
-            ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k" if x else "0"))
+            ax.xaxis.set_major_formatter(FuncFormatter(kilo_steps))
             for variant, pipe, r in sorted(items, key=lambda x: x[0]):
                 steps, v = r.series(key)
                 if key == "episode/success":
