@@ -19,11 +19,11 @@ variants:
   #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --variants skill_critic_dz10 spirl_dz10
   - {name: skill_critic_dz10, task: diagonal_maze, algo: skill_critic, set: {warmup_checkpoint: true, delta_z: 10.0}}
   - {name: spirl_dz10, task: diagonal_maze, algo: spirl, fork_from: skill_critic_dz10, set: {delta_z: 10.0}}
-  # The HL critic's divergence on seed 3 at delta_z = 10 (Q^z 35,000 by 430k, 35x the largest return): the
-  # same pair with every Bellman target clipped at the largest achievable return (max_step_reward: 1, as in
-  # clip.yaml; a diagnostic, not the paper). On seeds 0-2 of the *_dz10 pair the mean Q^z stays below the
-  # bound (1,000), so the clip can bind there only on single targets.
-  #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --seeds 3 --variants skill_critic_dz10_clip spirl_dz10_clip
+  # The HL critic's divergence on seeds 3 and 4 at delta_z = 10 (Q^z up to 37,000 and 4,000 in the warm-up;
+  # the largest return is 1,000): the same pair with every Bellman target clipped at the largest achievable
+  # return (max_step_reward: 1, as in clip.yaml; a diagnostic, not the paper). On seeds 0-2 of the *_dz10
+  # pair the mean Q^z stays below the bound, so the clip can bind there only on single targets.
+  #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --seeds 3 4 --variants skill_critic_dz10_clip spirl_dz10_clip
   - {name: skill_critic_dz10_clip, task: diagonal_maze, algo: skill_critic,
      set: {warmup_checkpoint: true, delta_z: 10.0, max_step_reward: 1.0}}
   - {name: spirl_dz10_clip, task: diagonal_maze, algo: spirl, fork_from: skill_critic_dz10_clip,
