@@ -319,8 +319,10 @@ def plot_curves(groups: dict, task: str, path: Path, title: str) -> Path:
 # how far does the HL go from the skill prior, and does its critic grow on unrewarded data?
 HL_PANELS = (("episode/success", "training episodes at the goal\n(share of the last {n})", "linear"),
              ("hl/alpha", "alpha_z", "log"), ("hl/kl", "KL_z to the skill prior (nats)", "log"),
-             ("hl/q", "Q^z (batch mean; symlog: linear within +-10)", "symlog"))
+             ("hl/q", "Q^z (batch mean; symlog: linear within +-{linthresh:g})", "symlog"))
 SUCCESS_WINDOW = 10  # training episodes in the moving share of HL_PANELS' first panel
+# symlog panels: Q^z spans 1 to 1e5 across runs (a diverged critic) and goes negative (alpha_z KL_z)
+SYMLOG_LINTHRESH = 10.0
 
 
 def moving_share(values: np.ndarray, window: int) -> np.ndarray:
@@ -366,10 +368,9 @@ def plot_hl_dynamics(groups: dict, task: str, out_dir: Path, title: str) -> list
                 ax.plot(steps, v, style, color=colour[variant], lw=1.2, label=label(variant, pipe))
             for w in sorted({r.warmup_steps for _, _, r in items if r.warmup_steps}):
                 ax.axvline(w, color="0.5", ls="--", lw=1)
-            # symlog: Q^z spans 1 to 1e5 across runs (a diverged critic) and goes negative (alpha_z KL_z)
-            ax.set_yscale(scale, **({"linthresh": 10.0} if scale == "symlog" else {}))
+            ax.set_yscale(scale, **({"linthresh": SYMLOG_LINTHRESH} if scale == "symlog" else {}))
             ax.set_xlabel("env steps")
-            ax.set_ylabel(name.format(n=SUCCESS_WINDOW))
+            ax.set_ylabel(name.format(n=SUCCESS_WINDOW, linthresh=SYMLOG_LINTHRESH))
             ax.grid(alpha=0.3)
         axes[0].set_ylim(-0.05, 1.05)
         axes[0].legend(fontsize=8)
