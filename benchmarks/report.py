@@ -453,11 +453,21 @@ def diagonal_share(xy: np.ndarray, window: int = DIAGONAL_WINDOW, min_distance: 
     return float(dist[diagonal].sum() / dist[moving].sum())
 
 
-def sha256_of(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
+def skill_weights_sha256(path: Path) -> str:
+    """SHA-256 over a Stage 1 checkpoint's model (its config and every tensor: name, dtype, shape, bytes).
+
+    Not over the file: the file also holds the pretraining's meta (wall times among it), so a rebuild that
+    gives the same model writes different bytes."""
+    import torch
+
+    from skill_critic_ros.core.io import safe_torch_load
+
+    ck = safe_torch_load(path)
+    h = hashlib.sha256(json.dumps(ck["config"], sort_keys=True).encode())
+    for name in sorted(ck["state_dict"]):
+        t = ck["state_dict"][name].detach().cpu().contiguous()
+        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
     return h.hexdigest()
 
 
@@ -468,15 +478,26 @@ def command_paths(runs: Sequence[RunData], name: str) -> set[Path]:
     return {d if d.is_absolute() else ROOT / d for d in paths}
 
 
+STAGE1_KEYS = ("dataset_fingerprint", "skill_weights_sha256")  # what identifies a Stage 1 across rebuilds
+
+
 def stage1_fingerprint(runs: Sequence[RunData], dataset: Path) -> dict[str, str]:
-    """SHA-256 of the demonstrations and of the Stage 1 checkpoint the runs name, so that a Stage 1 rebuilt
-    in a later session (runs/ is not kept) can be checked to be the one the archived runs used."""
-    out = {"dataset_sha256": sha256_of(dataset)}
+    """Content hashes of the demonstrations (``Dataset.fingerprint``: every array, not the file, whose
+    ``created`` attribute differs on every rebuild) and of the Stage 1 model the runs name, so that a Stage 1
+    rebuilt in a later session (runs/ is not kept) can be checked to be the one the archived runs used."""
+    from sim_bridge.dataset import load_dataset
+
+    out = {"dataset_fingerprint": load_dataset(dataset).fingerprint()}
     skills = command_paths(runs, "skill_checkpoint")
     if len(skills) == 1 and next(iter(skills)).is_file():
         out["skill_checkpoint"] = os.path.relpath(next(iter(skills)), ROOT)
-        out["skill_checkpoint_sha256"] = sha256_of(next(iter(skills)))
+        out["skill_weights_sha256"] = skill_weights_sha256(next(iter(skills)))
     return out
+
+
+def stage1_mismatch(archived: dict, current: dict) -> list[str]:
+    """The fingerprints that differ between an archive's Stage 1 and the one in runs/ (those both record)."""
+    return [k for k in STAGE1_KEYS if k in archived and k in current and archived[k] != current[k]]
 
 
 def demo_diagonal_share(dataset_path: Path, episodes: int = 200) -> float:
@@ -726,6 +747,20 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     n_live = sum(any(r is x for x in live) for r in runs)
     print(f"report: {len(runs)} runs, {n_live} from {exp_dir}, {len(runs) - n_live} from the archive {archive}")
+    # The Stage 1 the runs name, when it is in runs/: fingerprinted into the archive, and checked against the
+    # archive's before runs from both enter one report
+    stage1_path = out / STAGE1_NAME
+    stage1_was = read_json(stage1_path) if stage1_path.is_file() and not args.no_archive else {}
+    datasets = command_paths(runs, "dataset")
+    dataset = next(iter(datasets)) if len(datasets) == 1 and next(iter(datasets)).is_file() else None
+    stage1_now = None
+    if dataset is not None and not args.no_archive:
+        stage1_now = {"dataset": os.path.relpath(dataset, ROOT), **stage1_fingerprint(runs, dataset)}
+        if n_live < len(runs) and (bad := stage1_mismatch(stage1_was, stage1_now)):
+            print(f"report: the Stage 1 in {stage1_now['dataset']} is not the one the archived runs in {archive} "
+                  f"used ({', '.join(f'{k} {str(stage1_was[k])[:12]}... archived, {str(stage1_now[k])[:12]}... now' for k in bad)}); "
+                  "not mixing their runs (--out elsewhere reports the new runs alone)", file=sys.stderr)
+            return 2
     groups = group(runs)
     tasks = sorted({t for t, _, _ in groups})
     figures = [plot_curves(groups, t, out / f"curves_{t}.png", f"{name} ({args.budget})") for t in tasks]
@@ -740,18 +775,19 @@ def main(argv: list[str] | None = None) -> int:
             figures += plot_trajectories(groups, t, variants, out, rollouts, trajectories)
     md_path = Path(args.benchmarks_md)
     demo_share = math.nan
-    stage1_path = out / STAGE1_NAME
     if rollouts:  # the right-angle baseline: the Stage 1 demonstrations these runs were pretrained from
-        datasets = command_paths(runs, "dataset")
-        if len(datasets) == 1 and next(iter(datasets)).is_file():
-            demo_share = demo_diagonal_share(next(iter(datasets)))
-            if not args.no_archive:
-                out.mkdir(parents=True, exist_ok=True)
-                atomic_write_json(stage1_path, {"dataset": os.path.relpath(next(iter(datasets)), ROOT),
-                                                "demo_diagonal_share": demo_share,
-                                                **stage1_fingerprint(runs, next(iter(datasets)))})
-        elif not args.no_archive and stage1_path.is_file():  # the dataset is gone with runs/: its number is kept
-            demo_share = float(read_json(stage1_path)["demo_diagonal_share"])
+        if dataset is not None:
+            demo_share = demo_diagonal_share(dataset)
+            if stage1_now is not None:
+                stage1_now["demo_diagonal_share"] = demo_share
+        elif stage1_was.get("demo_diagonal_share") is not None:  # the dataset is gone with runs/: its number is kept
+            demo_share = float(stage1_was["demo_diagonal_share"])
+    if stage1_now is not None:
+        if "demo_diagonal_share" not in stage1_now and "demo_diagonal_share" in stage1_was \
+                and not stage1_mismatch(stage1_was, stage1_now):
+            stage1_now["demo_diagonal_share"] = stage1_was["demo_diagonal_share"]  # of the same demonstrations
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(stage1_path, stage1_now)
     if not args.no_archive:
         for r in runs:
             write_archive(r, archive_path(archive, r), trajectories.get(run_key(r)))

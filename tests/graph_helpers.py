@@ -77,15 +77,17 @@ class Peer:
                               qos.STEP_PERMIT)
 
     def listen(self, *kinds: str) -> None:
-        """Subscribe to the outputs under test ('skill', 'action', 'state')."""
+        """Subscribe to the outputs under test ('skill', 'action', 'state') with the observer's deep reader
+        queue (qos.OBSERVER): the peer is outside the lockstep, and under load its callbacks can fall more
+        than LOCKSTEP_DEPTH ticks behind the graph; the DDS threads still file every sample."""
         n = self.node
         if "skill" in kinds:
-            n.create_subscription(JointState, topics.SKILL, lambda m: self.skills.append(skill_msg.decode(m)), qos.SKILL)
+            n.create_subscription(JointState, topics.SKILL, lambda m: self.skills.append(skill_msg.decode(m)), qos.OBSERVER)
         if "action" in kinds:
             n.create_subscription(JointState, topics.ACTION, lambda m: self.actions.append(action_msg.decode(m)),
-                                  qos.ACTION)
+                                  qos.OBSERVER)
         if "state" in kinds:
-            n.create_subscription(JointState, topics.STATE, self._state_cb, qos.STATE)
+            n.create_subscription(JointState, topics.STATE, self._state_cb, qos.OBSERVER)
 
     def _state_cb(self, m) -> None:
         s = state_msg.decode(m)

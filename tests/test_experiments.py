@@ -6,12 +6,12 @@ re-invocation, continuation of an unfinished run from its checkpoint, and the re
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 import sys
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 import yaml
@@ -20,6 +20,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks import experiments, report  # noqa: E402
+from benchmarks.experiments import atomic_write_json  # noqa: E402
+from sim_bridge.dataset import load_dataset  # noqa: E402
+from skill_critic_ros.core.io import atomic_torch_save, safe_torch_load  # noqa: E402
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -218,11 +221,12 @@ def test_report_regenerates_from_its_archive_when_the_runs_are_gone(tiny, tmp_pa
     assert sorted(p.name for p in archive.iterdir()) == ["sac_s0", "skill_critic_ros_graph_s0", "skill_critic_s0"]
     assert all((d / "final_rollout.npz").is_file() for d in archive.iterdir())  # every run is drawn here
     assert "the demonstrations score" in first
-    # the Stage 1 the runs used is fingerprinted, so a Stage 1 rebuilt later can be checked against it
+    # the Stage 1 the runs used is fingerprinted by content, so a Stage 1 rebuilt later can be checked against it
     stage1 = json.loads((out / "stage1.json").read_text())
     skills = tiny["root"] / "stage1" / "tiny" / "pretrain" / "skills.pt"
-    assert stage1["dataset_sha256"] == hashlib.sha256((tiny["root"] / "stage1" / "tiny" / "demos.h5").read_bytes()).hexdigest()
-    assert stage1["skill_checkpoint_sha256"] == hashlib.sha256(skills.read_bytes()).hexdigest()
+    assert stage1["dataset_fingerprint"] == load_dataset(tiny["root"] / "stage1" / "tiny" / "demos.h5").fingerprint()
+    assert stage1["skill_weights_sha256"] == report.skill_weights_sha256(skills)
+    assert len(stage1["dataset_fingerprint"]) == len(stage1["skill_weights_sha256"]) == 64
     # the machine is gone: no runs, no checkpoints, no Stage 1 dataset
     shutil.rmtree(live)
     shutil.rmtree(graph)
@@ -237,6 +241,43 @@ def test_report_regenerates_from_its_archive_when_the_runs_are_gone(tiny, tmp_pa
     assert (out / "trajectories_diagonal_maze_s0.png").read_bytes()[:4] == b"\x89PNG"
     # --no-archive reads only runs/: nothing there now
     assert report.main([*common, "--root", str(live), "--no-archive"]) == 2
+
+
+def test_stage1_fingerprints_survive_a_rebuild_and_a_different_stage1_is_not_mixed_in(tiny, tmp_path):
+    stage1 = tiny["root"] / "stage1" / "tiny"
+    # a rebuild writes other bytes (the dataset's 'created' time, the checkpoint's meta), not other content
+    rebuilt = tmp_path / "rebuilt"
+    shutil.copytree(stage1, rebuilt)
+    with h5py.File(rebuilt / "demos.h5", "r+") as f:
+        f.attrs["created"] = "2000-01-01T00:00:00+00:00"
+    ck = safe_torch_load(rebuilt / "pretrain" / "skills.pt")
+    ck["meta"]["rebuilt"] = "in another session"
+    atomic_torch_save(ck, rebuilt / "pretrain" / "skills.pt")
+    for name in ("demos.h5", "pretrain/skills.pt"):
+        assert (rebuilt / name).read_bytes() != (stage1 / name).read_bytes()
+    assert load_dataset(rebuilt / "demos.h5").fingerprint() == load_dataset(stage1 / "demos.h5").fingerprint()
+    assert report.skill_weights_sha256(rebuilt / "pretrain" / "skills.pt") == report.skill_weights_sha256(
+        stage1 / "pretrain" / "skills.pt")
+    # ... while other weights are another Stage 1
+    weight = next(k for k, v in ck["state_dict"].items() if v.is_floating_point())
+    ck["state_dict"][weight] += 1e-3
+    atomic_torch_save(ck, rebuilt / "pretrain" / "skills.pt")
+    assert report.skill_weights_sha256(rebuilt / "pretrain" / "skills.pt") != report.skill_weights_sha256(
+        stage1 / "pretrain" / "skills.pt")
+    # an archive made from another Stage 1 is not mixed with runs of this one: the report stops, writes nothing
+    out, md = tmp_path / "report", tmp_path / "BENCHMARKS.md"
+    common = ["--experiment", str(tiny["exp"]), "--budget", "tiny", "--out", str(out), "--benchmarks-md", str(md),
+              "--no-trajectories"]
+    assert report.main([*common, "--root", str(tiny["root"])]) == 0
+    live = tmp_path / "runs"  # one of the two runs only: the other comes from the archive
+    shutil.copytree(tiny["root"], live)
+    shutil.rmtree(live / "tiny" / "tiny" / "diagonal_maze" / "sac_s0")
+    info = json.loads((out / "stage1.json").read_text())
+    assert report.main([*common, "--root", str(live)]) == 0  # the same Stage 1: merged
+    atomic_write_json(out / "stage1.json", {**info, "skill_weights_sha256": "0" * 64})
+    before = {p: p.read_bytes() for p in (md, *out.rglob("*")) if p.is_file()}
+    assert report.main([*common, "--root", str(live)]) == 2
+    assert {p: p.read_bytes() for p in (md, *out.rglob("*")) if p.is_file()} == before
 
 
 def test_archive_prefers_the_longer_run_and_drops_a_stale_rollout(tiny, tmp_path):

@@ -136,7 +136,10 @@ def _bad_joint_state(msg, index: int, value: float):
 
 def test_malformed_non_finite_and_stale_messages_on_every_input_are_counted(tmp_path, skills, spec, peer):
     total = 3000
-    g = Graph(tmp_path, skills, f"total_steps:={total}")
+    # One sync point only (the warm-up's end, step 150, before any injection): the weights topics keep one
+    # message (depth 1), so a sync of the trainer's landing between a bad weights message and the policy
+    # node taking it would replace the bad one unseen.
+    g = Graph(tmp_path, skills, f"total_steps:={total}", f"policy_sync_interval:={10**6}")
     injected: list[int] = []
 
     def on_state(m) -> None:  # the peer hears its own bad states too: only well-formed ones trigger it
@@ -168,16 +171,24 @@ def test_malformed_non_finite_and_stale_messages_on_every_input_are_counted(tmp_
             return False
         return time.monotonic() - matched_since[0] >= 1.5
 
+    weights_drops = ("skill_selector/dropped/policy_weights/hl/malformed", "ll_policy/dropped/policy_weights/ll/malformed")
+
+    def first_weights_counted() -> bool:
+        """Both policy nodes have counted the first bad weights message (their metrics topic says so)."""
+        return all(peer.latest(k, 0.0) >= before.get(k, 0.0) + 1 for k in weights_drops)
+
     def inject(s) -> None:
-        if s.done or s.tick < 150 or len(injected) == 2 or (injected and s.tick < injected[0] + 20):
+        if s.done or s.tick < 300 or len(injected) == 2 or (injected and s.tick < injected[0] + 20):
             return
         if not injected:
             if not ready():
                 return
             for m in peer.metrics:
                 before.update(m)
+        elif not first_weights_counted():
+            return  # the weights topics keep one message (depth 1): the second kind only once the first is taken
         injected.append(s.tick)
-        if len(injected) == 2:  # the weights topics keep one message (depth 1): the second kind goes later
+        if len(injected) == 2:
             good_payload = weights_msg.state_dict_to_bytes({"x": torch.zeros(1)})
             for pol, other in (("hl", "ll"), ("ll", "hl")):
                 peer.pub[pol].publish(weights_msg.encode(other, 10**6, good_payload))  # the other policy's label
