@@ -19,8 +19,9 @@ in-process runner), so a crash of one run does not stop the others; ``--workers`
 
     metrics.csv, events.*, checkpoint.pt   written by the runner
     train.log                              the run's stdout/stderr (appended per attempt)
-    run_info.json                          experiment, budget, task, variant, algo, seed, pipeline, command
-    attempts.jsonl                         one line per attempt: start step, seconds, exit status
+    run_info.json                          experiment, budget, task, variant, algo, seed, pipeline, command,
+                                           machine (CPU model, cores, kernel)
+    attempts.jsonl                         one line per attempt: start step, seconds, exit status, machine
     done.json                              written atomically after the final checkpoint was verified
 
 Forks: a variant with ``fork_from: <variant>`` (skill_critic) starts at that variant's warm-up checkpoint
@@ -41,6 +42,8 @@ import argparse
 import json
 import math
 import os
+import platform
+import re
 import signal
 import subprocess
 import sys
@@ -393,6 +396,19 @@ def checkpoint_steps(path: Path) -> int:
 # ----------------------------------------------------------------------------------------------------
 # Small utilities
 # ----------------------------------------------------------------------------------------------------
+def machine() -> str:
+    """The CPU model (lscpu), core count and kernel of this machine: floating-point results, and so runs,
+    are bit-identical only on the same CPU model (a Stage 1 rebuilt on another one differs)."""
+    model = platform.processor() or "unknown CPU"
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
+        m = re.search(r"^Model name:\s*(.+)$", out, re.M)
+        model = m.group(1).strip() if m else model
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return f"{model}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
+
+
 def now_iso() -> str:
     return time.strftime("%Y-%m-%dT%H:%M:%S%z")
 
@@ -488,10 +504,11 @@ def execute(run: Run, stop: threading.Event, running: dict, finished: dict | Non
     if start_step == 0:
         clear_partial(run)
     cmd = run.command()
+    host = machine()
     atomic_write_json(run.dir / "run_info.json", {
         "experiment": run.experiment, "budget": run.budget.name, "task": run.variant.task,
         "variant": run.variant.name, "algo": run.variant.algo, "seed": run.seed, "pipeline": PIPELINE_IN_PROCESS,
-        "overrides": run.trainer_values(), "stage1": str(run.stage1.skills), "command": cmd,
+        "overrides": run.trainer_values(), "stage1": str(run.stage1.skills), "command": cmd, "machine": host,
         **({"fork_from": str(run.fork_point)} if run.source is not None else {})})
     t0 = time.time()
     with open(run.dir / "train.log", "a") as log:
@@ -514,7 +531,8 @@ def execute(run: Run, stop: threading.Event, running: dict, finished: dict | Non
             running.pop(run.name, None)
     seconds = time.time() - t0
     with open(run.dir / "attempts.jsonl", "a") as f:
-        f.write(json.dumps({"start": start_step, "seconds": round(seconds, 1), "rc": rc, "ended": now_iso()}) + "\n")
+        f.write(json.dumps({"start": start_step, "seconds": round(seconds, 1), "rc": rc, "ended": now_iso(),
+                            "machine": host}) + "\n")
     if rc != 0:
         status = "interrupted" if stop.is_set() else "failed"
         return Outcome(run, status, seconds, f"exit {rc}; see {run.dir / 'train.log'}")

@@ -31,9 +31,6 @@ import hashlib
 import json
 import math
 import os
-import platform
-import re
-import subprocess
 import sys
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -46,7 +43,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.experiments import DEFAULT_RUNS_ROOT, DONE_NAME, atomic_write_json, fmt_time, read_json  # noqa: E402
+from benchmarks.experiments import DEFAULT_RUNS_ROOT, DONE_NAME, atomic_write_json, fmt_time, machine, read_json  # noqa: E402
 
 PIPELINE_GRAPH = "ros-graph"
 LABELS = {"skill_critic": "Skill-Critic", "spirl": "SPiRL", "reskill": "ReSkill", "sac": "SAC", "bc_sac": "BC+SAC"}
@@ -73,6 +70,7 @@ class RunData:
     done: dict | None = None
     command: list | None = None
     warmup_steps: int | None = None  # end of the HL warm-up (skill_critic, reskill), None for the others
+    machine: str = ""  # run_info.json's machine ("" where not recorded)
 
     def series(self, key: str) -> tuple[np.ndarray, np.ndarray]:
         return self.columns.get(key, (np.zeros(0), np.zeros(0)))
@@ -139,16 +137,18 @@ def load_run(run_dir: Path, pipeline: str | None = None) -> RunData | None:
         task, variant, algo, seed = info["task"], info["variant"], info["algo"], int(info["seed"])
         pipe, command = info.get("pipeline", "in-process"), info.get("command")
         warmup = info.get("overrides", {}).get("hl_warmup_steps")
+        host = str(info.get("machine", ""))
     else:  # e.g. the trainer node: its checkpoint holds the resolved config
         cfg = run_config(run_dir)
         if cfg is None:
             return None
         task, algo, seed = cfg["task"], cfg["algo"], int(cfg["seed"])
         variant, pipe, command, warmup = algo, PIPELINE_GRAPH, None, cfg.get("hl_warmup_steps")
+        host = ""
     done = read_json(run_dir / DONE_NAME) if (run_dir / DONE_NAME).is_file() else None
     warmup = int(warmup) if warmup is not None and algo in WARMUP_ALGOS else None
     return RunData(run_dir, task, variant, algo, seed, pipeline or pipe, read_metrics(run_dir / "metrics.csv"),
-                   done, command, warmup)
+                   done, command, warmup, host)
 
 
 def run_config(run_dir: Path) -> dict | None:
@@ -645,22 +645,26 @@ def fmt_steps(n: float) -> str:
     return f"{n / 1e3:.0f}k" if n >= 1e3 else f"{n:.0f}"
 
 
-def machine() -> str:
-    model = platform.processor() or "unknown CPU"
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
-        m = re.search(r"^Model name:\s*(.+)$", out, re.M)
-        model = m.group(1).strip() if m else model
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return f"{model}, {os.cpu_count()} cores (shared with other work), {platform.system()} {platform.release()}"
+def machines_line(runs: Sequence[RunData]) -> str:
+    """Where the runs ran: the machine each run's run_info.json records (since 2026-12-18), else this one's."""
+    counts: dict[str, int] = defaultdict(int)
+    for r in runs:
+        counts[r.machine] += 1
+    here = f"{machine()} (shared with other work)"
+    if set(counts) == {""}:
+        return f"Machine: {here}."
+    named = [f"{m} ({n} run{'s' if n > 1 else ''})" for m, n in sorted(counts.items()) if m]
+    if "" in counts:
+        named.append(f"not recorded ({counts['']} run{'s' if counts[''] > 1 else ''}, made before run_info.json "
+                     f"named the machine; this report ran on {machine()})")
+    return f"Machine{'s' if len(named) > 1 else ''}: " + "; ".join(named) + ". All shared with other work."
 
 
 def results_markdown(groups: dict, experiment: str, budget: str, budget_def: dict | None, figures: list[Path],
                      md_dir: Path, rollouts: Sequence[tuple] = (), demo_share: float = math.nan) -> str:
     cols = ["task", "variant", "pipeline", "seeds", "env steps", "final eval return", "final eval success",
             "eval time to goal", "train return (last 5 ep.)", "steps to first success", "wall-clock per run"]
-    lines = [f"Machine: {machine()}.", ""]
+    lines = [machines_line([r for runs in groups.values() for r in runs]), ""]
     if budget_def:
         lines += [f"Budget `{budget}`: `{json.dumps(budget_def, sort_keys=True)}`", ""]
     lines += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]

@@ -84,6 +84,21 @@ def test_runs_finish_with_done_markers_from_one_stage1(tiny):
         assert info["algo"] == name and info["pipeline"] == "in-process"
         assert f"skill_checkpoint={stage1 / 'pretrain' / 'skills.pt'}" in info["command"]
         assert "num_threads=1" in info["command"]
+        # the machine: runs are bit-identical only on one CPU model, so every run and attempt names its own
+        assert info["machine"] == experiments.machine() and info["machine"].split(",")[0].strip()
+        assert all(a["machine"] == info["machine"] for a in attempts(d))
+
+
+def test_the_report_names_the_machine_of_every_run():
+    def run(host: str) -> report.RunData:
+        return report.RunData(Path("x"), "diagonal_maze", "sac", "sac", 0, "in-process", machine=host)
+
+    here = experiments.machine()
+    assert report.machines_line([run(""), run("")]) == f"Machine: {here} (shared with other work)."
+    line = report.machines_line([run("CPU A, 2 cores"), run("CPU B, 2 cores"), run("CPU B, 2 cores"), run("")])
+    assert line.startswith("Machines: CPU A, 2 cores (1 run); CPU B, 2 cores (2 runs); not recorded (1 run")
+    assert here in line
+    assert report.machines_line([run("CPU A, 2 cores")]) == "Machine: CPU A, 2 cores (1 run). All shared with other work."
 
 
 def test_unfinished_run_continues_from_its_checkpoint(tiny):
