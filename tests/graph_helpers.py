@@ -76,18 +76,22 @@ class Peer:
         n.create_subscription(UInt64, topics.STEP_PERMIT, lambda m: self.permits.append(permit_msg.decode(m).up_to_tick),
                               qos.STEP_PERMIT)
 
-    def listen(self, *kinds: str) -> None:
-        """Subscribe to the outputs under test ('skill', 'action', 'state') with the observer's deep reader
-        queue (qos.OBSERVER): the peer is outside the lockstep, and under load its callbacks can fall more
-        than LOCKSTEP_DEPTH ticks behind the graph; the DDS threads still file every sample."""
+    def listen(self, *kinds: str, deep: bool = False) -> None:
+        """Subscribe to the outputs under test ('skill', 'action', 'state'). ``deep``: with the observer's
+        reader queue (qos.OBSERVER) instead of the contract's depth 16, for a test that must see every
+        message: the peer is outside the lockstep, and under load its callbacks can fall more than 16 ticks
+        behind the graph. (Not the default: tests that count what arrives after an event, e.g. a kill,
+        drain a bounded backlog first.)"""
         n = self.node
+        profile = {k: (qos.OBSERVER if deep else getattr(qos, k.upper())) for k in ("skill", "action", "state")}
         if "skill" in kinds:
-            n.create_subscription(JointState, topics.SKILL, lambda m: self.skills.append(skill_msg.decode(m)), qos.OBSERVER)
+            n.create_subscription(JointState, topics.SKILL, lambda m: self.skills.append(skill_msg.decode(m)),
+                                  profile["skill"])
         if "action" in kinds:
             n.create_subscription(JointState, topics.ACTION, lambda m: self.actions.append(action_msg.decode(m)),
-                                  qos.OBSERVER)
+                                  profile["action"])
         if "state" in kinds:
-            n.create_subscription(JointState, topics.STATE, self._state_cb, qos.OBSERVER)
+            n.create_subscription(JointState, topics.STATE, self._state_cb, profile["state"])
 
     def _state_cb(self, m) -> None:
         s = state_msg.decode(m)

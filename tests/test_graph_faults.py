@@ -260,7 +260,7 @@ def test_a_reset_inside_a_skill_restarts_the_skill_with_the_episode(tmp_path, sk
         plan.node("skill_selector").params["wait_for_subscribers"] = selector_default["wait_for_subscribers"] + 1
 
     g = Graph(tmp_path, skills_h10, f"total_steps:={total}", "checkpoint_replay:=true", tweak=wait_for_the_peer)
-    peer.listen("state", "skill")
+    peer.listen("state", "skill", deep=True)  # every state and skill around the reset
     sent = []
 
     def reset_mid_skill(s) -> None:
