@@ -650,9 +650,8 @@ def machines_line(runs: Sequence[RunData]) -> str:
     counts: dict[str, int] = defaultdict(int)
     for r in runs:
         counts[r.machine] += 1
-    here = f"{machine()} (shared with other work)"
     if set(counts) == {""}:
-        return f"Machine: {here}."
+        return f"Machine: {machine()} (shared with other work)."
     named = [f"{m} ({n} run{'s' if n > 1 else ''})" for m, n in sorted(counts.items()) if m]
     if "" in counts:
         named.append(f"not recorded ({counts['']} run{'s' if counts[''] > 1 else ''}, made before run_info.json "

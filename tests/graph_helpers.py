@@ -83,15 +83,18 @@ class Peer:
         behind the graph. (Not the default: tests that count what arrives after an event, e.g. a kill,
         drain a bounded backlog first.)"""
         n = self.node
-        profile = {k: (qos.OBSERVER if deep else getattr(qos, k.upper())) for k in ("skill", "action", "state")}
+
+        def profile(contract):
+            return qos.OBSERVER if deep else contract
+
         if "skill" in kinds:
             n.create_subscription(JointState, topics.SKILL, lambda m: self.skills.append(skill_msg.decode(m)),
-                                  profile["skill"])
+                                  profile(qos.SKILL))
         if "action" in kinds:
             n.create_subscription(JointState, topics.ACTION, lambda m: self.actions.append(action_msg.decode(m)),
-                                  profile["action"])
+                                  profile(qos.ACTION))
         if "state" in kinds:
-            n.create_subscription(JointState, topics.STATE, self._state_cb, profile["state"])
+            n.create_subscription(JointState, topics.STATE, self._state_cb, profile(qos.STATE))
 
     def _state_cb(self, m) -> None:
         s = state_msg.decode(m)
