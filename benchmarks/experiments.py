@@ -460,6 +460,24 @@ def clear_partial(run: Run) -> None:
         p.unlink(missing_ok=True)
 
 
+def share_niceness(pid: int) -> bool:
+    """Give a run started in its own session this harness's niceness, in the scheduler's terms.
+
+    On Linux with scheduler autogroups (CONFIG_SCHED_AUTOGROUP, on by default) a new session gets its own
+    autogroup, and CPU time is shared between autogroups by the autogroup's nice value (0), not the
+    processes': ``nice -n 19 experiments.py`` alone would leave every run competing at full weight with
+    the rest of the machine (tests, CI, a second harness). True if the run's autogroup was set."""
+    nice = os.getpriority(os.PRIO_PROCESS, 0)
+    autogroup = Path(f"/proc/{pid}/autogroup")
+    if nice <= 0 or not autogroup.is_file():
+        return False
+    try:
+        autogroup.write_text(f"{nice}\n")
+    except OSError:  # the process has ended, or this kernel refuses the change: the run goes on as it was
+        return False
+    return True
+
+
 def stop_process(proc: subprocess.Popen, deadline_s: float = STOP_DEADLINE_S) -> None:
     """SIGINT to the child's process group (it checkpoints nothing new, exits 130), SIGKILL after a deadline."""
     if proc.poll() is not None:
@@ -516,6 +534,7 @@ def execute(run: Run, stop: threading.Event, running: dict, finished: dict | Non
         log.flush()
         proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, env=child_env(),
                                 start_new_session=True)
+        share_niceness(proc.pid)
         running[run.name] = proc
         try:
             while True:

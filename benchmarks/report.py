@@ -13,9 +13,11 @@ Reads every run directory of ``<root>/<experiment>/<budget>/`` (``metrics.csv``,
   steps; one line per variant (mean over seeds), shaded min-max over seeds;
 - ``trajectories_<task>_s<seed>.png``: a deterministic rollout of each plotted variant's final policy
   (its checkpoint) from the evaluation start, over the maze layout (sim_bridge.maze.plot.plot_layout);
-- ``results.md``: the table (final eval return, success, time to goal, env steps to the first success,
-  wall-clock, pipeline), with the budget, seeds, commands and machine; also written into BENCHMARKS.md
-  between the markers of this experiment and budget (``--benchmarks-md``; ``--no-md`` to skip);
+- ``results.md``: the table (final eval return and the mean eval return over the last 10 % of the steps,
+  success, time to goal, env steps to the first success, wall-clock, pipeline), with the budget, seeds,
+  commands and the machine each run recorded, and a per-run table of goal-reaching per quarter; also
+  written into BENCHMARKS.md between the markers of this experiment and budget (``--benchmarks-md``;
+  ``--no-md`` to skip);
 - ``runs/<task>/<variant>[_<pipeline>]_s<seed>/``: the archive of every run in the report, small enough for
   git (``metrics.csv``, ``run_info.json``, ``done.json``, ``final_rollout.npz``: the final policy's
   trajectory and return). ``runs/`` (checkpoints, replay buffers) is not in git and is lost with the
@@ -574,6 +576,18 @@ def mean_std(values: Sequence[float], fmt: str = "{:.1f}") -> str:
     return fmt.format(np.mean(v)) + (f" ± {fmt.format(np.std(v))}" if len(v) > 1 else "")
 
 
+TAIL_FRACTION = 0.1  # "last 10 %": at xlong the evaluations at 925k, 950k, 975k and 1M
+
+
+def tail_mean(r: RunData, key: str, frac: float = TAIL_FRACTION) -> float:
+    """Mean of a metric over the last ``frac`` of the run's steps (a steadier final return than the last
+    evaluation alone, whose few deterministic episodes can swing from the goal to nothing in one interval)."""
+    s, v = r.series(key)
+    if not len(s):
+        return math.nan
+    return float(np.mean(v[s > (1.0 - frac) * r.last_step()]))
+
+
 def summarize(runs: Sequence[RunData]) -> dict[str, str]:
     """One table row: means (± std) over seeds of the final evaluation and of the run statistics."""
     n = len(runs)
@@ -586,16 +600,18 @@ def summarize(runs: Sequence[RunData]) -> dict[str, str]:
         _, v = r.series("episode/return")
         if len(v):
             train_last.append(float(np.mean(v[-5:])))
+    walls = [w for w in (r.wall_seconds() for r in runs) if math.isfinite(w)]
     return {
         "seeds": ",".join(str(r.seed) for r in runs),
         "env steps": "/".join(str(s) for s in steps),
         "final eval return": mean_std([r.last("eval/return") for r in runs]),
+        "eval return (last 10 %)": mean_std([tail_mean(r, "eval/return") for r in runs]),
         "final eval success": mean_std([r.last("eval/success") for r in runs], "{:.2f}"),
         "eval time to goal": (mean_std(ttg, "{:.0f}") + f" ({sum(math.isfinite(x) for x in ttg)}/{n})"),
         "train return (last 5 ep.)": mean_std(train_last),
         "steps to first success": (f"{np.median(reached):.0f} median ({len(reached)}/{n})" if reached
                                    else f"never (0/{n})"),
-        "wall-clock per run": fmt_time(float(np.nanmean([r.wall_seconds() for r in runs]))),
+        "wall-clock per run": fmt_time(float(np.mean(walls)) if walls else math.nan),
     }
 
 
@@ -623,9 +639,11 @@ def phase_table(groups: dict, budget_def: dict | None) -> list[str]:
     lines = ["Training episodes that reached the goal, per quarter of the budget (reached/episodes), the first "
              "success, and at the last update the LL's divergence with its temperature: KL to the action prior "
              "and alpha_a (Skill-Critic), or log pi and the SAC alpha (the flat algorithms, ReSkill's residual, "
-             "the uniform-prior ablation):", "",
-             "| task | variant | pipeline | seed | " + " | ".join(heads) + " | first success | LL divergence / alpha |",
-             "|" + "---|" * (len(heads) + 6)]
+             "the uniform-prior ablation); and the final eval return beside the mean of the evaluations in the last "
+             "10 % of the steps:", "",
+             "| task | variant | pipeline | seed | " + " | ".join(heads)
+             + " | first success | LL divergence / alpha | eval return: final / last 10 % |",
+             "|" + "---|" * (len(heads) + 7)]
     for r in runs:
         first = r.first_success_step()
         alpha = r.last("ll/alpha")
@@ -633,7 +651,9 @@ def phase_table(groups: dict, budget_def: dict | None) -> list[str]:
         ll = ("-" if not math.isfinite(alpha) else f"KL {kl:.2f} / {alpha:.3g}" if math.isfinite(kl)
               else f"log pi {log_pi:.2f} / {alpha:.3g}" if math.isfinite(log_pi) else "-")
         lines.append(f"| {r.task} | {label(r.variant)} | {r.pipeline} | {r.seed} | " + " | ".join(phase_counts(r, edges))
-                     + f" | {fmt_steps(first) if math.isfinite(first) else 'never'} | {ll} |")
+                     + f" | {fmt_steps(first) if math.isfinite(first) else 'never'} | {ll} | "
+                     + f"{mean_std([r.last('eval/return')], '{:.0f}')} / "
+                     + f"{mean_std([tail_mean(r, 'eval/return')], '{:.0f}')} |")
     return lines + [""]
 
 
@@ -646,12 +666,11 @@ def fmt_steps(n: float) -> str:
 
 
 def machines_line(runs: Sequence[RunData]) -> str:
-    """Where the runs ran: the machine each run's run_info.json records (since 2026-12-18), else this one's."""
+    """Where the runs ran: the machine each run's run_info.json records (since 2026-12-18). Older runs name
+    none, and the machine this report runs on need not be theirs (an archive is reported on any machine)."""
     counts: dict[str, int] = defaultdict(int)
     for r in runs:
         counts[r.machine] += 1
-    if set(counts) == {""}:
-        return f"Machine: {machine()} (shared with other work)."
     named = [f"{m} ({n} run{'s' if n > 1 else ''})" for m, n in sorted(counts.items()) if m]
     if "" in counts:
         named.append(f"not recorded ({counts['']} run{'s' if counts[''] > 1 else ''}, made before run_info.json "
@@ -661,8 +680,9 @@ def machines_line(runs: Sequence[RunData]) -> str:
 
 def results_markdown(groups: dict, experiment: str, budget: str, budget_def: dict | None, figures: list[Path],
                      md_dir: Path, rollouts: Sequence[tuple] = (), demo_share: float = math.nan) -> str:
-    cols = ["task", "variant", "pipeline", "seeds", "env steps", "final eval return", "final eval success",
-            "eval time to goal", "train return (last 5 ep.)", "steps to first success", "wall-clock per run"]
+    cols = ["task", "variant", "pipeline", "seeds", "env steps", "final eval return", "eval return (last 10 %)",
+            "final eval success", "eval time to goal", "train return (last 5 ep.)", "steps to first success",
+            "wall-clock per run"]
     lines = [machines_line([r for runs in groups.values() for r in runs]), ""]
     if budget_def:
         lines += [f"Budget `{budget}`: `{json.dumps(budget_def, sort_keys=True)}`", ""]
@@ -673,7 +693,8 @@ def results_markdown(groups: dict, experiment: str, budget: str, budget_def: dic
     lines += ["", "Final eval = the last deterministic evaluation (the run's final policies, "
               "`eval_episodes` fixed episodes); success = fraction of those episodes that reached the goal; "
               "time to goal = first step within the goal radius, over the evaluations that reached it "
-              "(k/n seeds); steps to first success = env steps until any training episode or evaluation first "
+              "(k/n seeds); eval return (last 10 %) = the mean of the evaluations in the last tenth of the run's "
+              "steps; steps to first success = env steps until any training episode or evaluation first "
               "reached the goal; ± = std over seeds.", ""]
     lines += phase_table(groups, budget_def)
     if rollouts:
@@ -754,7 +775,8 @@ def main(argv: list[str] | None = None) -> int:
     # archive's before runs from both enter one report
     stage1_path = out / STAGE1_NAME
     stage1_was = read_json(stage1_path) if stage1_path.is_file() and not args.no_archive else {}
-    datasets = command_paths(runs, "dataset")
+    # An archive-only report keeps the archive's record: a Stage 1 now in runs/ may be a later rebuild
+    datasets = command_paths(runs, "dataset") if n_live else set()
     dataset = next(iter(datasets)) if len(datasets) == 1 and next(iter(datasets)).is_file() else None
     stage1_now = None
     if dataset is not None and not args.no_archive:
@@ -764,6 +786,9 @@ def main(argv: list[str] | None = None) -> int:
                   f"used ({', '.join(f'{k} {str(stage1_was[k])[:12]}... archived, {str(stage1_now[k])[:12]}... now' for k in bad)}); "
                   "not mixing their runs (--out elsewhere reports the new runs alone)", file=sys.stderr)
             return 2
+        if n_live < len(runs) and not any(k in stage1_was for k in STAGE1_KEYS):
+            print(f"report: warning: {stage1_path} predates the Stage 1 fingerprints; the archived runs cannot be "
+                  f"checked to come from the Stage 1 in {stage1_now['dataset']}", file=sys.stderr)
     groups = group(runs)
     tasks = sorted({t for t, _, _ in groups})
     figures = [plot_curves(groups, t, out / f"curves_{t}.png", f"{name} ({args.budget})") for t in tasks]

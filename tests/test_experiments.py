@@ -7,6 +7,9 @@ re-invocation, continuation of an unfinished run from its checkpoint, and the re
 from __future__ import annotations
 
 import json
+import math
+import os
+import subprocess
 import shutil
 import sys
 from pathlib import Path
@@ -94,7 +97,10 @@ def test_the_report_names_the_machine_of_every_run():
         return report.RunData(Path("x"), "diagonal_maze", "sac", "sac", 0, "in-process", machine=host)
 
     here = experiments.machine()
-    assert report.machines_line([run(""), run("")]) == f"Machine: {here} (shared with other work)."
+    # runs made before the machine was recorded: not attributed to the machine the report happens to run on
+    line = report.machines_line([run(""), run("")])
+    assert line.startswith("Machine: not recorded (2 runs, made before run_info.json named the machine; "
+                           f"this report ran on {here})")
     line = report.machines_line([run("CPU A, 2 cores"), run("CPU B, 2 cores"), run("CPU B, 2 cores"), run("")])
     assert line.startswith("Machines: CPU A, 2 cores (1 run); CPU B, 2 cores (2 runs); not recorded (1 run")
     assert here in line
@@ -131,6 +137,35 @@ def test_run_without_done_marker_is_rerun_and_without_checkpoint_restarts_clean(
     assert attempts(d)[-1]["start"] == 0 and (d / "done.json").is_file()
     steps = [int(float(line.split(",")[0])) for line in (d / "metrics.csv").read_text().splitlines()[1:]]
     assert steps == sorted(steps) and steps[-1] == 300
+
+
+def test_a_niced_harness_gives_its_runs_its_niceness():
+    # A run starts in its own session, hence (Linux, sched autogroups) in its own autogroup, whose nice value
+    # decides its CPU share: without share_niceness a harness under `nice -n 19` runs its trainings at nice 0
+    if not Path("/proc/self/autogroup").is_file():
+        pytest.skip("this kernel has no scheduler autogroups (CONFIG_SCHED_AUTOGROUP): nothing to share")
+    child = (
+        "import os, subprocess, sys\n"
+        "from benchmarks import experiments\n"
+        "os.nice(int(sys.argv[1]))\n"
+        "p = subprocess.Popen(['sleep', '30'], start_new_session=True)\n"
+        "try:\n"
+        "    before = open(f'/proc/{p.pid}/autogroup').read().split()[-1]\n"
+        "    shared = experiments.share_niceness(p.pid)\n"
+        "    print(before, shared, open(f'/proc/{p.pid}/autogroup').read().split()[-1])\n"
+        "finally:\n"
+        "    p.kill(); p.wait()\n")
+    def run(nice: int) -> list[str]:
+        out = subprocess.run([sys.executable, "-c", child, str(nice)], cwd=ROOT, capture_output=True, text=True,
+                             timeout=60, env={**os.environ, "PYTHONPATH": str(ROOT)})
+        assert out.returncode == 0, out.stderr
+        return out.stdout.split()
+
+    base = os.getpriority(os.PRIO_PROCESS, 0)  # this test's own niceness (0 unless pytest itself runs niced)
+    # a new session starts at autogroup nice 0; the harness's niceness is given to it
+    assert run(7) == ["0", "True", str(min(base + 7, 19))]
+    # a harness at nice 0 leaves its runs as they are
+    assert run(0) == ["0", str(base > 0), str(base)]
 
 
 def test_definitions_are_checked(tmp_path):
@@ -173,6 +208,21 @@ def test_moving_share_counts_the_last_window():
     assert report.moving_share(v, 10).tolist() == pytest.approx([0, 1 / 2, 2 / 3, 2 / 4, 2 / 5, 3 / 6])
 
 
+def test_the_last_tenth_of_a_run_averages_its_last_evaluations():
+    steps = np.arange(25_000, 1_000_001, 25_000, dtype=float)  # xlong: an evaluation every 25k of 1M steps
+    ret = np.full_like(steps, 50.0)
+    ret[-4:] = [198.0, 403.0, 619.0, 0.0]  # 925k..1M: a final evaluation that lost the goal
+    train = (np.arange(1000.0, 1_000_001.0, 1000.0), np.zeros(1000))
+    run = report.RunData(dir=Path("."), task="diagonal_maze", variant="skill_critic", algo="skill_critic", seed=4,
+                         pipeline="in-process", columns={"eval/return": (steps, ret), "episode/return": train})
+    assert run.last("eval/return") == 0.0
+    assert report.tail_mean(run, "eval/return") == pytest.approx((198 + 403 + 619 + 0) / 4)
+    assert report.tail_mean(run, "eval/return", frac=0.05) == pytest.approx((619 + 0) / 2)
+    assert math.isnan(report.tail_mean(run, "eval/success"))  # a metric the run never logged
+    row = report.summarize([run])
+    assert row["final eval return"] == "0.0" and row["eval return (last 10 %)"] == "305.0"
+
+
 def test_report_writes_curves_trajectories_and_table(tiny):
     tmp = tiny["tmp"]
     # a run dir as the trainer node leaves it: metrics.csv + checkpoint (config inside), no harness files
@@ -190,7 +240,7 @@ def test_report_writes_curves_trajectories_and_table(tiny):
         assert (out / png).is_file() and (out / png).read_bytes()[:4] == b"\x89PNG"
     text = md.read_text()
     assert "intro kept" in text
-    rows = [line for line in text.splitlines() if line.startswith("| diagonal_maze") and line.count("|") == 12]
+    rows = [line for line in text.splitlines() if line.startswith("| diagonal_maze") and line.count("|") == 13]
     assert len(rows) == 3  # the results table: one row per (variant, pipeline)
     rollouts = [line for line in text.splitlines() if line.startswith("| diagonal_maze") and line.count("|") == 7]
     assert len(rollouts) == 3  # one final-policy rollout per run drawn on the trajectory plot
@@ -201,7 +251,7 @@ def test_report_writes_curves_trajectories_and_table(tiny):
     assert any("| Skill-Critic | ros-graph |" in r for r in rows)
     assert all("| 300 |" in r for r in rows)  # env steps column
     # per run: training episodes that reached the goal per quarter of the budget, first success, LL state
-    phases = [line for line in text.splitlines() if line.startswith("| diagonal_maze") and line.count("|") == 11]
+    phases = [line for line in text.splitlines() if line.startswith("| diagonal_maze") and line.count("|") == 12]
     assert len(phases) == 3
     assert "| 0-75 | 75-150 | 150-225 | 225-300 |" in text
     sc = next(line for line in phases if "| Skill-Critic | in-process |" in line)
@@ -212,6 +262,8 @@ def test_report_writes_curves_trajectories_and_table(tiny):
                      for lo in (0, 75, 150, 225)]
     assert sum(int(c.split("/")[1]) for c in cells) == len(v)  # every training episode counted once
     assert f"KL {run.last('ll/kl'):.2f} / {run.last('ll/alpha'):.3g}" in sc
+    ev = run.last("eval/return")
+    assert sc.rstrip().endswith(f"| {ev:.0f} / {report.tail_mean(run, 'eval/return'):.0f} |")
     sac = next(line for line in phases if "| SAC |" in line)
     assert "log pi " in sac
     # re-running replaces the section instead of appending a second one
@@ -293,6 +345,10 @@ def test_stage1_fingerprints_survive_a_rebuild_and_a_different_stage1_is_not_mix
     before = {p: p.read_bytes() for p in (md, *out.rglob("*")) if p.is_file()}
     assert report.main([*common, "--root", str(live)]) == 2
     assert {p: p.read_bytes() for p in (md, *out.rglob("*")) if p.is_file()} == before
+    # an archive-only report (no runs in --root) keeps the archive's Stage 1 record, even while runs/ holds
+    # a Stage 1 rebuilt since: that one is not the archived runs'
+    assert report.main([*common, "--root", str(tmp_path / "empty")]) == 0
+    assert (out / "stage1.json").read_bytes() == before[out / "stage1.json"]
 
 
 def test_archive_prefers_the_longer_run_and_drops_a_stale_rollout(tiny, tmp_path):
