@@ -9,8 +9,8 @@ from __future__ import annotations
 import json
 import math
 import os
-import subprocess
 import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -155,6 +155,7 @@ def test_a_niced_harness_gives_its_runs_its_niceness():
         "    print(before, shared, open(f'/proc/{p.pid}/autogroup').read().split()[-1])\n"
         "finally:\n"
         "    p.kill(); p.wait()\n")
+
     def run(nice: int) -> list[str]:
         out = subprocess.run([sys.executable, "-c", child, str(nice)], cwd=ROOT, capture_output=True, text=True,
                              timeout=60, env={**os.environ, "PYTHONPATH": str(ROOT)})
