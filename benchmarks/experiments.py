@@ -11,6 +11,9 @@ Every variant of every experiment at one budget fine-tunes from ONE Stage 1 chec
 (``<root>/stage1/<budget>/``: ``demos.h5`` by ``python -m sim_bridge.demos``, ``pretrain/skills.pt`` by
 ``python -m skill_critic_ros.pretrain_main``) and reused. A budget with ``stage1: <other budget>``
 uses that budget's Stage 1 instead of making its own (a longer Stage 2 on the same skills).
+``--stage1-skills <skills.pt>`` pins the skill checkpoint instead of pretraining (an archived build, so
+that the seeds of one build can be run in several sessions; the demonstrations are collected as usual
+and checked against the checkpoint's record of them).
 
 Each Stage 2 run is a subprocess of the train CLI (``python -m skill_critic_ros.train_main``, the
 in-process runner), so a crash of one run does not stop the others; ``--workers`` of them run at once
@@ -44,6 +47,7 @@ import math
 import os
 import platform
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -228,13 +232,28 @@ def set_args(values: dict) -> list[str]:
     return out
 
 
+def skill_weights_sha256(path: Path) -> str:
+    """The digest of a skill checkpoint's model (``core.skills.skill_weights_sha256``; imports torch)."""
+    from skill_critic_ros.core.skills import skill_weights_sha256 as digest
+
+    return digest(path)
+
+
 @dataclass
 class Stage1:
-    """The shared Stage 1 products of one budget: demonstrations and the skill checkpoint."""
+    """The shared Stage 1 products of one budget: demonstrations and the skill checkpoint.
+
+    ``pinned``: a skill checkpoint made earlier (``--stage1-skills``, e.g. one archived under
+    ``benchmarks/results/``) to use instead of pretraining. Pretraining is bit-identical only on one CPU
+    model, and ``runs/`` does not outlive a machine, so a pinned checkpoint is how the seeds of one Stage 1
+    build are spread over sessions and machines. The demonstrations are collected as usual (deterministic:
+    their content fingerprint is the same on every machine) and must be the ones the checkpoint was
+    pretrained on; the checkpoint's pretraining settings must be the budget's."""
 
     root: Path
     budget: Budget
     python: str = sys.executable
+    pinned: Path | None = None
 
     @property
     def dir(self) -> Path:
@@ -253,26 +272,58 @@ class Stage1:
         return self.dir / DONE_NAME
 
     def commands(self) -> list[list[str]]:
+        """The commands that make Stage 1: collection, then pretraining unless a checkpoint is pinned."""
         collect = {**self.budget.collect_demos, "out": str(self.demos), "progress": False}
         pretrain = {**self.budget.pretrain, "dataset": str(self.demos), "output_dir": str(self.skills.parent),
                     "progress": False}
-        return [[self.python, "-m", "sim_bridge.demos", *set_args(collect)],
-                [self.python, "-m", "skill_critic_ros.pretrain_main", *set_args(pretrain)]]
+        cmds = [[self.python, "-m", "sim_bridge.demos", *set_args(collect)]]
+        if self.pinned is None:
+            cmds.append([self.python, "-m", "skill_critic_ros.pretrain_main", *set_args(pretrain)])
+        return cmds
 
     def is_done(self) -> bool:
         return self.done_path.is_file() and self.skills.is_file() and self.demos.is_file()
 
+    def pinned_problems(self) -> list[str]:
+        """Why the pinned checkpoint cannot be this budget's Stage 1 with the collected demonstrations."""
+        from sim_bridge.dataset import load_dataset
+        from skill_critic_ros.core.io import safe_torch_load
+
+        meta = safe_torch_load(self.pinned).get("meta") or {}
+        problems = []
+        want, have = meta.get("dataset_fingerprint", ""), load_dataset(self.demos).fingerprint()
+        if want != have:
+            problems.append(f"it was pretrained on demonstrations with fingerprint {want or '(none recorded)'}, "
+                            f"{self.demos} has {have}")
+        used = meta.get("params") or {}
+        for k, v in sorted(self.budget.pretrain.items()):
+            if k not in used:
+                problems.append(f"pretrain {k}: the budget says {v!r}, the checkpoint records no value")
+            elif json.loads(json.dumps(used[k])) != json.loads(json.dumps(v)):  # tuples vs YAML lists
+                problems.append(f"pretrain {k}: the budget says {v!r}, the checkpoint used {used[k]!r}")
+        return problems
+
     def ensure(self, write: Callable[[str], None]) -> bool:
         """Make the Stage 1 products unless they exist; False if a command failed (see stage1.log)."""
+        tag = f"[stage1 {self.budget.stage1_of}]"
         if self.is_done():
-            write(f"[stage1 {self.budget.stage1_of}] reusing {self.skills} (made {read_json(self.done_path)['finished']})")
+            try:
+                other = self.pinned is not None and skill_weights_sha256(self.skills) != skill_weights_sha256(self.pinned)
+            except Exception as e:  # noqa: BLE001 -- an unreadable checkpoint: say which, run nothing
+                write(f"{tag} FAILED: cannot compare {self.skills} with the pinned {self.pinned}: {e}")
+                return False
+            if other:
+                write(f"{tag} FAILED: {self.skills} is another Stage 1 build than the pinned {self.pinned} "
+                      f"(other weights); runs from two builds must not mix: use another --root")
+                return False
+            write(f"{tag} reusing {self.skills} (made {read_json(self.done_path)['finished']})")
             return True
         self.dir.mkdir(parents=True, exist_ok=True)
         log = self.dir / "stage1.log"
         t0 = time.time()
         steps = []
         for cmd in self.commands():
-            write(f"[stage1 {self.budget.stage1_of}] {' '.join(cmd[1:4])} ... (log {log})")
+            write(f"{tag} {' '.join(cmd[1:4])} ... (log {log})")
             t = time.time()
             with open(log, "a") as f:
                 f.write(f"\n$ {' '.join(cmd)}\n")
@@ -280,13 +331,28 @@ class Stage1:
                 rc = subprocess.call(cmd, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT, env=child_env())
             steps.append({"command": cmd, "seconds": round(time.time() - t, 1), "rc": rc})
             if rc != 0:
-                write(f"[stage1 {self.budget.stage1_of}] FAILED (exit {rc}); see {log}")
+                write(f"{tag} FAILED (exit {rc}); see {log}")
                 return False
+        restored = {}
+        if self.pinned is not None:
+            try:
+                problems = self.pinned_problems()
+            except Exception as e:  # noqa: BLE001 -- e.g. not a skill checkpoint
+                problems = [f"unreadable ({type(e).__name__}: {e})"]
+            if problems:
+                write(f"{tag} FAILED: the pinned {self.pinned} does not fit: " + "; ".join(problems))
+                return False
+            self.skills.parent.mkdir(parents=True, exist_ok=True)
+            tmp = self.skills.with_name(self.skills.name + ".tmp")
+            shutil.copyfile(self.pinned, tmp)
+            os.replace(tmp, self.skills)  # atomic: a half-copied checkpoint is never skills.pt
+            restored = {"restored_from": str(self.pinned), "skill_weights_sha256": skill_weights_sha256(self.skills)}
+            write(f"{tag} skills from the pinned {self.pinned} (weights {restored['skill_weights_sha256'][:12]})")
         atomic_write_json(self.done_path, {"format": DONE_FORMAT, "finished": now_iso(),
-                                           "seconds": round(time.time() - t0, 1), "steps": steps,
+                                           "seconds": round(time.time() - t0, 1), "steps": steps, **restored,
                                            "budget": {"collect_demos": self.budget.collect_demos,
                                                       "pretrain": self.budget.pretrain}})
-        write(f"[stage1 {self.budget.stage1_of}] done in {time.time() - t0:.0f} s: {self.skills}")
+        write(f"{tag} done in {time.time() - t0:.0f} s: {self.skills}")
         return True
 
 
@@ -578,8 +644,9 @@ def execute_safely(run: Run, stop: threading.Event, running: dict, finished: dic
 
 def plan_runs(exp: Experiment, budget: Budget, root: Path, seeds: Sequence[int] | None = None,
               tasks: Sequence[str] | None = None, variants: Sequence[str] | None = None,
-              extra: dict | None = None, python: str = sys.executable) -> tuple[Stage1, list[Run]]:
-    stage1 = Stage1(root, budget, python)
+              extra: dict | None = None, python: str = sys.executable,
+              stage1_skills: Path | None = None) -> tuple[Stage1, list[Run]]:
+    stage1 = Stage1(root, budget, python, pinned=stage1_skills)
     chosen = [v for v in exp.variants if (not tasks or v.task in tasks) and (not variants or v.name in variants)]
     if not chosen:
         raise DefinitionError(f"no variant of {exp.name} matches tasks={tasks} variants={variants}")
@@ -713,6 +780,9 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
                        help="extra trainer override for every run (e.g. for smoke tests)")
         p.add_argument("--root", default=str(DEFAULT_RUNS_ROOT), help="runs root (default runs/experiments)")
+        p.add_argument("--stage1-skills", metavar="SKILLS_PT",
+                       help="use this skill checkpoint (e.g. an archived Stage 1 build) instead of pretraining; "
+                            "the demonstrations are still collected and must be the ones it was pretrained on")
         if name == "run":
             p.add_argument("--workers", type=int, default=2, help="runs at once, one core each (default 2)")
             p.add_argument("--progress-interval", type=float, default=30.0, help="s between progress lines")
@@ -720,8 +790,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         exp = load_experiment(args.experiment)
         budget = exp.budget(args.budget)
+        pinned = Path(args.stage1_skills).resolve() if args.stage1_skills else None
+        if pinned is not None and not pinned.is_file():
+            raise DefinitionError(f"--stage1-skills {args.stage1_skills}: no such file")
         stage1, runs = plan_runs(exp, budget, Path(args.root).resolve(), args.seeds, args.tasks, args.variants,
-                                 parse_set(args.sets))
+                                 parse_set(args.sets), stage1_skills=pinned)
     except (DefinitionError, OSError, yaml.YAMLError, KeyError) as e:
         print(f"experiments: {e}", file=sys.stderr)
         return 2
@@ -732,6 +805,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "commands":
         for cmd in stage1.commands():
             print(" ".join(cmd))
+        if stage1.pinned is not None:
+            print(f"# skills: {stage1.pinned} copied to {stage1.skills} (its dataset fingerprint and settings checked)")
         for r in runs:
             print(" ".join(r.command()))
         return 0

@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import csv
 import functools
-import hashlib
 import json
 import math
 import os
@@ -456,21 +455,10 @@ def diagonal_share(xy: np.ndarray, window: int = DIAGONAL_WINDOW, min_distance: 
 
 
 def skill_weights_sha256(path: Path) -> str:
-    """SHA-256 over a Stage 1 checkpoint's model (its config and every tensor: name, dtype, shape, bytes).
+    """SHA-256 over a Stage 1 checkpoint's model, not its file (``core.skills.skill_weights_sha256``)."""
+    from skill_critic_ros.core.skills import skill_weights_sha256 as digest
 
-    Not over the file: the file also holds the pretraining's meta (wall times among it), so a rebuild that
-    gives the same model writes different bytes."""
-    import torch
-
-    from skill_critic_ros.core.io import safe_torch_load
-
-    ck = safe_torch_load(path)
-    h = hashlib.sha256(json.dumps(ck["config"], sort_keys=True).encode())
-    for name in sorted(ck["state_dict"]):
-        t = ck["state_dict"][name].detach().cpu().contiguous()
-        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}".encode())
-        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
-    return h.hexdigest()
+    return digest(path)
 
 
 def command_paths(runs: Sequence[RunData], name: str) -> set[Path]:

@@ -352,6 +352,63 @@ def test_stage1_fingerprints_survive_a_rebuild_and_a_different_stage1_is_not_mix
     assert (out / "stage1.json").read_bytes() == before[out / "stage1.json"]
 
 
+def test_a_pinned_stage1_checkpoint_replaces_pretraining_and_is_checked(tiny, tmp_path):
+    """--stage1-skills: the seeds of one Stage 1 build in several sessions (runs/ does not outlive a machine)."""
+    made = tiny["root"] / "stage1" / "tiny" / "pretrain" / "skills.pt"
+    pinned = tmp_path / "archive" / "skills.pt"
+    pinned.parent.mkdir()
+    shutil.copyfile(made, pinned)
+    root = tmp_path / "runs"
+    common = ["run", str(tiny["exp"]), "--budget", "tiny", "--root", str(root), "--stage1-skills", str(pinned),
+              "--workers", "1", "--progress-interval", "1", "--variants", "skill_critic"]
+    assert experiments.main([*common, "--set", "total_steps=100"]) == 0
+    stage1 = root / "stage1" / "tiny"
+    log = (stage1 / "stage1.log").read_text()
+    assert log.count("$ ") == 1 and "sim_bridge.demos" in log and "pretrain_main" not in log  # collected only
+    assert report.skill_weights_sha256(stage1 / "pretrain" / "skills.pt") == report.skill_weights_sha256(pinned)
+    done = json.loads((stage1 / "done.json").read_text())
+    assert done["restored_from"] == str(pinned.resolve())
+    assert done["skill_weights_sha256"] == report.skill_weights_sha256(pinned)
+    run = root / "tiny" / "tiny" / "diagonal_maze" / "skill_critic_s0"
+    assert json.loads((run / "done.json").read_text())["env_steps"] == 100
+    assert f"skill_checkpoint={stage1 / 'pretrain' / 'skills.pt'}" in json.loads(
+        (run / "run_info.json").read_text())["command"]
+
+    # another build in the same root is refused before any run starts
+    ck = safe_torch_load(pinned)
+    weight = next(k for k, v in ck["state_dict"].items() if v.is_floating_point())
+    ck["state_dict"][weight] += 1e-3
+    other = tmp_path / "other" / "skills.pt"
+    other.parent.mkdir()
+    atomic_torch_save(ck, other)
+    steps_before = last_step(run)
+    argv = [*common[:7], str(other), *common[8:], "--set", "total_steps=150"]
+    assert experiments.main(argv) == 1
+    assert last_step(run) == steps_before and report.skill_weights_sha256(
+        stage1 / "pretrain" / "skills.pt") == report.skill_weights_sha256(pinned)
+
+    # a checkpoint pretrained on other demonstrations, or with other settings than the budget's: refused,
+    # with the reason, and no skills.pt is written
+    lines: list[str] = []
+    budget = experiments.load_experiment(str(tiny["exp"])).budget("tiny")
+    for change, reason in ((("dataset_fingerprint", "f" * 64), "fingerprint " + "f" * 64),
+                           (("epochs", 7), "pretrain epochs: the budget says 1, the checkpoint used 7")):
+        bad = safe_torch_load(pinned)
+        if change[0] == "epochs":
+            bad["meta"]["params"]["epochs"] = change[1]
+        else:
+            bad["meta"][change[0]] = change[1]
+        atomic_torch_save(bad, tmp_path / "bad.pt")
+        fresh = tmp_path / f"fresh_{change[0]}"
+        s1 = experiments.Stage1(fresh, budget, pinned=tmp_path / "bad.pt")
+        assert s1.ensure(lines.append) is False
+        assert reason in lines[-1] and not s1.skills.exists() and not s1.done_path.exists()
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    s1 = experiments.Stage1(tmp_path / "fresh_junk", budget, pinned=tmp_path / "junk.pt")
+    assert s1.ensure(lines.append) is False and "unreadable" in lines[-1] and not s1.skills.exists()
+    assert experiments.main([*common[:7], str(tmp_path / "missing.pt"), *common[8:]]) == 2
+
+
 def test_archive_prefers_the_longer_run_and_drops_a_stale_rollout(tiny, tmp_path):
     out, md = tmp_path / "report", tmp_path / "BENCHMARKS.md"
     common = ["--experiment", str(tiny["exp"]), "--budget", "tiny", "--out", str(out), "--benchmarks-md", str(md)]

@@ -36,6 +36,8 @@ Design decisions (where the reference code is ambiguous or wrong):
 """
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import asdict, dataclass
 from typing import Any, Mapping
 
@@ -333,6 +335,20 @@ def save_skill_checkpoint(path, model: SkillModel, meta: Mapping[str, Any] | Non
         "meta": meta,
     }
     return atomic_torch_save(payload, path)
+
+
+def skill_weights_sha256(path) -> str:
+    """SHA-256 over a Stage 1 checkpoint's model (its config and every tensor: name, dtype, shape, bytes).
+
+    Not over the file: the file also holds the pretraining's meta (wall times among it), so a rebuild that
+    gives the same model writes different bytes."""
+    ck = safe_torch_load(path)
+    h = hashlib.sha256(json.dumps(ck["config"], sort_keys=True).encode())
+    for name in sorted(ck["state_dict"]):
+        t = ck["state_dict"][name].detach().cpu().contiguous()
+        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
 
 
 def check_spec_compatible(cfg: SkillModelConfig, spec, source: str = "") -> None:
