@@ -24,8 +24,11 @@ variants:
   # return (max_step_reward: 1, as in clip.yaml; a diagnostic, not the paper). On seeds 0-2 of the *_dz10
   # pair the mean Q^z stays below the bound, so the clip can bind there only on single targets.
   #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --seeds 3 4 --variants skill_critic_dz10_clip spirl_dz10_clip
-  # Seeds 0, 1, 2 and 4 ran later on another machine, from another Stage 1 build
-  # (report with --out benchmarks/results/paired-xlong-amd --no-md).
+  # Seeds 0, 1, 2 and 4 ran later on an AMD EPYC, from another Stage 1 build
+  # (report with --out benchmarks/results/paired-xlong-amd --no-md). Seeds 0-2 of the Intel build ran on
+  # 2026-12-19 from a bit-identical rebuild, archived: add
+  #   --stage1-skills benchmarks/results/stage1-medium-4bcfd96f/skills.pt
+  # to continue that build without pretraining.
   - {name: skill_critic_dz10_clip, task: diagonal_maze, algo: skill_critic,
      set: {warmup_checkpoint: true, delta_z: 10.0, max_step_reward: 1.0}}
   - {name: spirl_dz10_clip, task: diagonal_maze, algo: spirl, fork_from: skill_critic_dz10_clip,
