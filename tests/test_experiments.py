@@ -409,6 +409,25 @@ def test_a_pinned_stage1_checkpoint_replaces_pretraining_and_is_checked(tiny, tm
     assert experiments.main([*common[:7], str(tmp_path / "missing.pt"), *common[8:]]) == 2
 
 
+def test_eval_run_repeats_the_final_evaluation_and_extends_it(tiny, capsys):
+    """benchmarks/eval_run.py: the final policies on more episodes; its first ones are the run's final evaluation."""
+    from benchmarks import eval_run
+
+    d = tiny["runs"]["skill_critic"]
+    m = report.read_metrics(d / "metrics.csv")
+    (steps, returns), (_, success) = m["eval/return"], m["eval/success"]
+    assert steps[-1] == 300
+    r = eval_run.eval_run(d, episodes=3)
+    assert r["env_steps"] == 300 and r["eval_episodes"] == 1 and len(r["returns"]) == 3
+    assert r["returns"][0] == pytest.approx(returns[-1], abs=1e-9)
+    assert r["successes"][0] == (success[-1] > 0.5)
+    assert eval_run.main([str(d), "--episodes", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "| skill_critic_s0 | skill_critic | 0 | 300 |" in out and "/2 |" in out
+    with pytest.raises(SystemExit):
+        eval_run.main([str(d), "--episodes", "0"])
+
+
 def test_archive_prefers_the_longer_run_and_drops_a_stale_rollout(tiny, tmp_path):
     out, md = tmp_path / "report", tmp_path / "BENCHMARKS.md"
     common = ["--experiment", str(tiny["exp"]), "--budget", "tiny", "--out", str(out), "--benchmarks-md", str(md)]
