@@ -4,7 +4,7 @@
 
 A run's final evaluation (``eval_episodes``, 4 at the xlong budget) decides the replication's criterion.
 This tool asks how much of it is the few episodes: it loads the run's ``checkpoint.pt`` (its saved config
-and final weights), and runs the same deterministic policies (``core.runner.rollout``) on ``--episodes``
+and final weights), and runs the same deterministic policies (``core.runner.evaluation_rollouts``) on ``--episodes``
 episodes with the same fixed reset seeds as the run's evaluations (``eval_episode_seed``), so the first
 ``eval_episodes`` of them are the run's final evaluation again. One table row per run: mean return,
 episodes that reached the goal, time to goal over those, and the returns of the first ``eval_episodes``.
@@ -17,7 +17,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
@@ -26,19 +25,15 @@ if str(ROOT) not in sys.path:
 
 def eval_run(path: Path, episodes: int) -> dict:
     """Roll out the final deterministic policies of the run at ``path`` (a run directory or checkpoint.pt)."""
-    from skill_critic_ros.core.algo import AlgoConfig, Learner
-    from skill_critic_ros.core.io import safe_torch_load
-    from skill_critic_ros.core.runner import CHECKPOINT_NAME, eval_episode_seed, load_skill_model, make_task_env, rollout
+    from benchmarks.report import final_agent
+    from skill_critic_ros.core.runner import CHECKPOINT_NAME, evaluation_rollouts
 
     ckpt = path / CHECKPOINT_NAME if path.is_dir() else path
-    state = safe_torch_load(ckpt)
-    cfg = AlgoConfig.from_params(AlgoConfig.saved_config(state["config"]))
-    env = make_task_env(cfg)
-    learner = Learner(cfg, env.spec, load_skill_model(cfg, env.spec))
-    learner.load_state_dict(state["learner"])
-    runs = [rollout(learner.agent, env, eval_episode_seed(cfg.seed, i), deterministic=True) for i in range(episodes)]
+    state, cfg, env, agent = final_agent(ckpt)
+    runs = evaluation_rollouts(agent, env, episodes, cfg.seed)
+    env.close()
     reached = [r.time_to_goal for r in runs if r.success]
-    return {"run": ckpt.parent.name if path.is_dir() or ckpt.name == CHECKPOINT_NAME else str(ckpt),
+    return {"run": ckpt.parent.name if ckpt.name == CHECKPOINT_NAME else str(ckpt),
             "algo": cfg.algo, "seed": cfg.seed, "env_steps": int(state["env_steps"]),
             "returns": [float(r.ret) for r in runs], "successes": [bool(r.success) for r in runs],
             "time_to_goal": float(np.mean(reached)) if reached else math.nan, "eval_episodes": cfg.eval_episodes}
@@ -51,7 +46,6 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
-    torch.set_num_threads(1)
     print(f"| run | algo | seed | env steps | mean return ({args.episodes} episodes) | at the goal | "
           "time to goal (those at the goal) | returns of the run's own evaluation episodes |")
     print("|---|---|---|---|---|---|---|---|")

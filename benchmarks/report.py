@@ -44,7 +44,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.experiments import DEFAULT_RUNS_ROOT, DONE_NAME, atomic_write_json, fmt_time, machine, read_json  # noqa: E402
+from benchmarks.experiments import (  # noqa: E402
+    DEFAULT_RUNS_ROOT, DONE_NAME, atomic_write_json, fmt_time, machine, read_json, skill_weights_sha256)
 
 PIPELINE_GRAPH = "ros-graph"
 LABELS = {"skill_critic": "Skill-Critic", "spirl": "SPiRL", "reskill": "ReSkill", "sac": "SAC", "bc_sac": "BC+SAC"}
@@ -389,20 +390,28 @@ def plot_hl_dynamics(groups: dict, task: str, out_dir: Path, title: str) -> list
 # ----------------------------------------------------------------------------------------------------
 # Trajectories of the final policies
 # ----------------------------------------------------------------------------------------------------
-def final_policy_trajectory(run_dir: Path) -> tuple[np.ndarray, float]:
-    """Deterministic rollout of the final policy of a run from evaluation episode 0: (xy (T+1, 2), return)."""
+def final_agent(checkpoint: Path):
+    """(state, AlgoConfig, task env, Agent with the learner's newest weights) of a run's ``checkpoint.pt``."""
     import torch
 
     from skill_critic_ros.core.algo import Agent, AlgoConfig
     from skill_critic_ros.core.io import safe_torch_load
-    from skill_critic_ros.core.runner import eval_episode_seed, load_skill_model, make_task_env
+    from skill_critic_ros.core.runner import load_skill_model, make_task_env
 
     torch.set_num_threads(1)
-    state = safe_torch_load(Path(run_dir) / "checkpoint.pt")
+    state = safe_torch_load(checkpoint)
     cfg = AlgoConfig.from_saved(state["config"])
     env = make_task_env(cfg)
     agent = Agent.build(cfg, env.spec, load_skill_model(cfg, env.spec), cfg.seed)
     agent.load_state_dict(state["learner"]["agent"])  # the learner's newest weights, as evaluate() uses
+    return state, cfg, env, agent
+
+
+def final_policy_trajectory(run_dir: Path) -> tuple[np.ndarray, float]:
+    """Deterministic rollout of the final policy of a run from evaluation episode 0: (xy (T+1, 2), return)."""
+    from skill_critic_ros.core.runner import eval_episode_seed
+
+    _, cfg, env, agent = final_agent(Path(run_dir) / "checkpoint.pt")
     obs, _ = env.reset(seed=eval_episode_seed(cfg.seed, 0))
     xy, ret, k, z = [obs[:2].copy()], 0.0, 0, np.zeros(0, np.float32)
     while True:
@@ -452,13 +461,6 @@ def diagonal_share(xy: np.ndarray, window: int = DIAGONAL_WINDOW, min_distance: 
     ang = np.degrees(np.arctan2(np.abs(d[:, 1]), np.abs(d[:, 0])))  # 0..90
     diagonal = moving & (np.minimum(ang, 90.0 - ang) > 22.5)
     return float(dist[diagonal].sum() / dist[moving].sum())
-
-
-def skill_weights_sha256(path: Path) -> str:
-    """SHA-256 over a Stage 1 checkpoint's model, not its file (``core.skills.skill_weights_sha256``)."""
-    from skill_critic_ros.core.skills import skill_weights_sha256 as digest
-
-    return digest(path)
 
 
 def command_paths(runs: Sequence[RunData], name: str) -> set[Path]:

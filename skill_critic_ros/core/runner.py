@@ -119,9 +119,14 @@ def rollout(agent: Agent, env, seed: int, deterministic: bool = True) -> Episode
             return stats
 
 
+def evaluation_rollouts(agent: Agent, env, episodes: int, seed: int) -> list[EpisodeStats]:
+    """Deterministic policies on the evaluation's fixed episodes 0 .. episodes-1 (the same at every evaluation)."""
+    return [rollout(agent, env, eval_episode_seed(seed, i), deterministic=True) for i in range(episodes)]
+
+
 def evaluate(agent: Agent, env, episodes: int, seed: int) -> dict[str, float]:
     """Deterministic policies on ``episodes`` fixed episodes: mean return, success rate, time to goal."""
-    runs = [rollout(agent, env, eval_episode_seed(seed, i), deterministic=True) for i in range(episodes)]
+    runs = evaluation_rollouts(agent, env, episodes, seed)
     reached = [r.time_to_goal for r in runs if r.success]
     return {
         "eval/return": float(np.mean([r.ret for r in runs])),
