@@ -8,6 +8,18 @@ and final weights), and runs the same deterministic policies (``core.runner.eval
 episodes with the same fixed reset seeds as the run's evaluations (``eval_episode_seed``), so the first
 ``eval_episodes`` of them are the run's final evaluation again. One table row per run: mean return,
 episodes that reached the goal, time to goal over those, and the returns of the first ``eval_episodes``.
+
+``--modes`` asks which level's determinism decides the result: ``mean`` is the evaluation (both levels
+act with their means), ``hl-sample`` samples the skills from pi_z as in training (the LL at its mean),
+``ll-sample`` the actions from pi_a (the HL at its mean), ``sample`` both, as the training episodes do.
+A sampled episode is seeded by its reset seed (``core.runner.evaluation_rollouts``), so it repeats.
+
+``--hl-from`` / ``--ll-from`` take that level's policy from another checkpoint of the same algorithm and
+Stage 1 (an earlier checkpoint of the run, say): which level's change between two checkpoints loses a
+route. ``--plot PNG`` draws the first episode of every row over the task's layout (maze tasks).
+
+    .venv/bin/python benchmarks/eval_run.py RUN_DIR --episodes 20 --modes mean hl-sample ll-sample sample
+    .venv/bin/python benchmarks/eval_run.py CKPT_A CKPT_B --hl-from CKPT_C --plot routes.png
 """
 from __future__ import annotations
 
@@ -23,38 +35,109 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 
-def eval_run(path: Path, episodes: int) -> dict:
-    """Roll out the final deterministic policies of the run at ``path`` (a run directory or checkpoint.pt)."""
-    from benchmarks.report import final_agent
+MODES = {"mean": (False, False), "hl-sample": (True, False), "ll-sample": (False, True), "sample": (True, True)}
+
+
+def _checkpoint(path: Path) -> Path:
+    from skill_critic_ros.core.runner import CHECKPOINT_NAME
+
+    return path / CHECKPOINT_NAME if path.is_dir() else path
+
+
+def load_level(agent, cfg, level: str, path: Path) -> None:
+    """Put the ``level`` ("hl" or "ll") policy of the checkpoint at ``path`` into ``agent`` (built from
+    ``cfg``); ValueError unless that checkpoint is of the same algorithm on the same Stage 1 and task."""
+    from skill_critic_ros.core.algo import AlgoConfig
+    from skill_critic_ros.core.io import safe_torch_load
+
+    from skill_critic_ros.core.skills import skill_weights_sha256
+
+    other = safe_torch_load(_checkpoint(path))
+    ocfg = AlgoConfig.from_saved(other["config"])
+    for name in ("algo", "task"):
+        if getattr(ocfg, name) != getattr(cfg, name):
+            raise ValueError(f"{path}: {name} {getattr(ocfg, name)!r} is not the run's {getattr(cfg, name)!r}")
+    if ocfg.skill_checkpoint != cfg.skill_checkpoint and (
+            skill_weights_sha256(ocfg.skill_checkpoint) != skill_weights_sha256(cfg.skill_checkpoint)):
+        raise ValueError(f"{path}: its Stage 1 ({ocfg.skill_checkpoint}) is not the run's ({cfg.skill_checkpoint})")
+    weights = other["learner"]["agent"][level]
+    (agent.load_hl_state_dict if level == "hl" else agent.load_ll_state_dict)(weights)
+
+
+def eval_run(path: Path, episodes: int, mode: str = "mean", hl_from: Path | None = None,
+             ll_from: Path | None = None) -> dict:
+    """Roll out the final policies of the run at ``path`` (a run directory or checkpoint.pt): deterministic
+    (``mode`` "mean"), or with the HL's and/or LL's samples (``MODES``); with ``hl_from`` / ``ll_from``
+    that level's policy is another checkpoint's (``load_level``)."""
+    from benchmarks.report import PositionTrace, final_agent
     from skill_critic_ros.core.runner import CHECKPOINT_NAME, evaluation_rollouts
 
-    ckpt = path / CHECKPOINT_NAME if path.is_dir() else path
+    ckpt = _checkpoint(path)
     state, cfg, env, agent = final_agent(ckpt)
-    runs = evaluation_rollouts(agent, env, episodes, cfg.seed)
+    for level, other in (("hl", hl_from), ("ll", ll_from)):
+        if other is not None:
+            load_level(agent, cfg, level, other)
+    hl_sample, ll_sample = MODES[mode]
+    traced = PositionTrace(env)
+    runs = evaluation_rollouts(agent, traced, episodes, cfg.seed, hl_sample=hl_sample, ll_sample=ll_sample)
     env.close()
     reached = [r.time_to_goal for r in runs if r.success]
-    return {"run": ckpt.parent.name if ckpt.name == CHECKPOINT_NAME else str(ckpt),
-            "algo": cfg.algo, "seed": cfg.seed, "env_steps": int(state["env_steps"]),
+    name = ckpt.parent.name if ckpt.name == CHECKPOINT_NAME else str(ckpt)
+    name += "".join(f" ({lv} from {o})" for lv, o in (("HL", hl_from), ("LL", ll_from)) if o is not None)
+    return {"run": name,
+            "algo": cfg.algo, "mode": mode, "seed": cfg.seed, "env_steps": int(state["env_steps"]),
             "returns": [float(r.ret) for r in runs], "successes": [bool(r.success) for r in runs],
-            "time_to_goal": float(np.mean(reached)) if reached else math.nan, "eval_episodes": cfg.eval_episodes}
+            "time_to_goal": float(np.mean(reached)) if reached else math.nan, "eval_episodes": cfg.eval_episodes,
+            "task": cfg.task, "xy": np.array(traced.episodes[0])}
+
+
+def plot_rows(rows: list[dict], path: Path) -> Path | None:
+    """The first episode of each row over the task's layout (None if the task has no built-in layout)."""
+    from benchmarks.report import goal_radius
+    from sim_bridge.maze.layout import builtin_layout, builtin_layout_names
+    from sim_bridge.maze.plot import plot_layout
+
+    task = rows[0]["task"]
+    if task not in builtin_layout_names():
+        return None
+    labels = [f"{r['run']}, {r['mode']}: return {r['returns'][0]:.0f}" for r in rows]
+    return plot_layout(builtin_layout(task), [r["xy"] for r in rows], labels, path, goal_radius=goal_radius(task),
+                       title=f"{task}: evaluation episode 0 of each run")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", type=Path, help="run directories or checkpoint.pt files")
     ap.add_argument("--episodes", type=int, default=20, help="evaluation episodes per run (default 20)")
+    ap.add_argument("--modes", nargs="+", choices=list(MODES), default=["mean"],
+                    help="which levels act with their means: mean (the evaluation, default), hl-sample, "
+                         "ll-sample, sample (both sampled, as in training)")
+    ap.add_argument("--hl-from", type=Path, help="act with the HL policy of this checkpoint (same algo and Stage 1)")
+    ap.add_argument("--ll-from", type=Path, help="act with the LL policy of this checkpoint (same algo and Stage 1)")
+    ap.add_argument("--plot", type=Path, metavar="PNG", help="draw the first episode of every row (maze tasks)")
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
-    print(f"| run | algo | seed | env steps | mean return ({args.episodes} episodes) | at the goal | "
+    print(f"| run | algo | policies | seed | env steps | mean return ({args.episodes} episodes) | at the goal | "
           "time to goal (those at the goal) | returns of the run's own evaluation episodes |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
+    rows = []
     for path in args.runs:
-        r = eval_run(path, args.episodes)
-        first = ", ".join(f"{x:.0f}" for x in r["returns"][: r["eval_episodes"]])
-        ttg = "-" if math.isnan(r["time_to_goal"]) else f"{r['time_to_goal']:.0f}"
-        print(f"| {r['run']} | {r['algo']} | {r['seed']} | {r['env_steps']} | {np.mean(r['returns']):.0f} | "
-              f"{sum(r['successes'])}/{len(r['successes'])} | {ttg} | {first} |", flush=True)
+        for mode in args.modes:
+            r = eval_run(path, args.episodes, mode, args.hl_from, args.ll_from)
+            rows.append(r)
+            first = ", ".join(f"{x:.0f}" for x in r["returns"][: r["eval_episodes"]])
+            ttg = "-" if math.isnan(r["time_to_goal"]) else f"{r['time_to_goal']:.0f}"
+            print(f"| {r['run']} | {r['algo']} | {mode} | {r['seed']} | {r['env_steps']} | {np.mean(r['returns']):.0f} | "
+                  f"{sum(r['successes'])}/{len(r['successes'])} | {ttg} | {first} |", flush=True)
+    if args.plot is not None:
+        tasks = {r["task"] for r in rows}
+        if len(tasks) > 1:
+            print(f"eval_run: no plot, the runs are of several tasks ({sorted(tasks)})", file=sys.stderr)
+            return 2
+        out = plot_rows(rows, args.plot)
+        print(f"plot: {out}" if out is not None else f"eval_run: no plot, {rows[0]['task']} has no built-in layout",
+              file=sys.stderr)
     return 0
 
 

@@ -407,23 +407,35 @@ def final_agent(checkpoint: Path):
     return state, cfg, env, agent
 
 
+class PositionTrace:
+    """An environment that keeps each episode's positions (observation entries 0 and 1: world x, y)."""
+
+    def __init__(self, env) -> None:
+        self.env, self.episodes = env, []
+
+    def reset(self, **kw):
+        obs, info = self.env.reset(**kw)
+        self.episodes.append([np.array(obs[:2])])
+        return obs, info
+
+    def step(self, action):
+        out = self.env.step(action)
+        self.episodes[-1].append(np.array(out[0][:2]))
+        return out
+
+    def __getattr__(self, name):
+        return getattr(self.env, name)
+
+
 def final_policy_trajectory(run_dir: Path) -> tuple[np.ndarray, float]:
     """Deterministic rollout of the final policy of a run from evaluation episode 0: (xy (T+1, 2), return)."""
-    from skill_critic_ros.core.runner import eval_episode_seed
+    from skill_critic_ros.core.runner import evaluation_rollouts
 
     _, cfg, env, agent = final_agent(Path(run_dir) / "checkpoint.pt")
-    obs, _ = env.reset(seed=eval_episode_seed(cfg.seed, 0))
-    xy, ret, k, z = [obs[:2].copy()], 0.0, 0, np.zeros(0, np.float32)
-    while True:
-        if agent.hierarchical and k == 0:
-            z = agent.select_skill(obs, deterministic=True)
-        obs, r, terminated, truncated, _ = env.step(agent.act(obs, z, k, deterministic=True))
-        xy.append(obs[:2].copy())
-        ret += float(r)
-        k = (k + 1) % agent.H
-        if terminated or truncated:
-            env.close()
-            return np.asarray(xy), ret
+    traced = PositionTrace(env)
+    (episode,) = evaluation_rollouts(agent, traced, 1, cfg.seed)
+    env.close()
+    return np.asarray(traced.episodes[0]), episode.ret
 
 
 @functools.lru_cache(maxsize=None)

@@ -409,7 +409,7 @@ def test_a_pinned_stage1_checkpoint_replaces_pretraining_and_is_checked(tiny, tm
     assert experiments.main([*common[:7], str(tmp_path / "missing.pt"), *common[8:]]) == 2
 
 
-def test_eval_run_repeats_the_final_evaluation_and_extends_it(tiny, capsys):
+def test_eval_run_repeats_the_final_evaluation_and_extends_it(tiny, capsys, tmp_path):
     """benchmarks/eval_run.py: the final policies on more episodes; its first ones are the run's final evaluation."""
     from benchmarks import eval_run
 
@@ -421,11 +421,57 @@ def test_eval_run_repeats_the_final_evaluation_and_extends_it(tiny, capsys):
     assert r["env_steps"] == 300 and r["eval_episodes"] == 1 and len(r["returns"]) == 3
     assert r["returns"][0] == pytest.approx(returns[-1], abs=1e-9)
     assert r["successes"][0] == (success[-1] > 0.5)
+    xy, ret = report.final_policy_trajectory(d)  # the report's trajectory is the first evaluation episode
+    np.testing.assert_array_equal(r["xy"], xy)
+    assert ret == r["returns"][0] and xy.shape == (101, 2)  # 100-step episodes: the start and 100 positions
+    png = tmp_path / "routes.png"
+    assert eval_run.main([str(d), "--episodes", "1", "--modes", "mean", "sample", "--plot", str(png)]) == 0
+    assert png.stat().st_size > 10_000
+    capsys.readouterr()
     assert eval_run.main([str(d), "--episodes", "2"]) == 0
     out = capsys.readouterr().out
-    assert "| skill_critic_s0 | skill_critic | 0 | 300 |" in out and "/2 |" in out
+    assert "| skill_critic_s0 | skill_critic | mean | 0 | 300 |" in out and "/2 |" in out
+    assert eval_run.main([str(d), "--episodes", "2", "--modes", "mean", "sample"]) == 0
+    rows = [r for r in capsys.readouterr().out.splitlines() if r.startswith("| skill_critic_s0 |")]
+    assert [r.split(" | ")[2] for r in rows] == ["mean", "sample"]
+    assert eval_run.eval_run(d, 2, "sample")["mode"] == "sample"
     with pytest.raises(SystemExit):
         eval_run.main([str(d), "--episodes", "0"])
+
+
+def test_eval_run_takes_one_level_from_another_checkpoint_of_the_same_run(tiny, tmp_path):
+    """eval_run --hl-from / --ll-from: that level's weights come from the other checkpoint, the other
+    level's stay the run's; a checkpoint of another algorithm is refused."""
+    import torch
+
+    from benchmarks import eval_run
+    from skill_critic_ros.core.io import atomic_torch_save, safe_torch_load
+
+    d = tiny["runs"]["skill_critic"]
+    state = safe_torch_load(d / "checkpoint.pt")
+    shifted = safe_torch_load(d / "checkpoint.pt")
+    for level in ("hl", "ll"):
+        for k, v in shifted["learner"]["agent"][level].items():
+            if v.is_floating_point():
+                shifted["learner"]["agent"][level][k] = v + 1.0
+    other = tmp_path / "other.pt"
+    atomic_torch_save(shifted, other)
+    _, cfg, env, agent = report.final_agent(d / "checkpoint.pt")
+    env.close()
+    own = agent.state_dict()
+    eval_run.load_level(agent, cfg, "hl", other)
+    for k, v in agent.hl_state_dict().items():
+        assert torch.equal(v, shifted["learner"]["agent"]["hl"][k]), k
+        assert torch.equal(v, own["hl"][k]) != v.is_floating_point(), k  # the weights moved, index buffers not
+    for k, v in agent.ll_state_dict().items():
+        assert torch.equal(v, own["ll"][k]), k
+    eval_run.load_level(agent, cfg, "ll", other)
+    for k, v in agent.ll_state_dict().items():
+        assert torch.equal(v, shifted["learner"]["agent"]["ll"][k]), k
+    with pytest.raises(ValueError, match="algo"):
+        eval_run.load_level(agent, cfg, "hl", tiny["runs"]["sac"])
+    r = eval_run.eval_run(d, 1, hl_from=other)
+    assert r["run"] == f"skill_critic_s0 (HL from {other})" and state["env_steps"] == r["env_steps"]
 
 
 def test_archive_prefers_the_longer_run_and_drops_a_stale_rollout(tiny, tmp_path):

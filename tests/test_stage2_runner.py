@@ -330,3 +330,48 @@ def test_checkpoints_written_before_a_parameter_existed_still_resume(tmp_path):
     assert out["env_steps"] == 70
     with pytest.raises(CheckpointMismatchError, match="max_step_reward"):  # a real change is still refused
         _run(tiny_cfg("skill_critic", **dict(base, total_steps=90, resume=True, max_step_reward=1.0)), sm)
+
+
+def test_sampled_evaluation_rollouts_repeat_and_leave_the_agents_randomness_alone():
+    """evaluation_rollouts(hl_sample/ll_sample): each level samples only when asked, a sampled episode is
+    the same whatever ran before it, and the agent's generators end where they started."""
+    from skill_critic_ros.core.runner import evaluation_rollouts
+
+    class Recording(ToyPointEnv):
+        def __init__(self):
+            super().__init__(30)
+            self.actions = []
+
+        def step(self, action):
+            self.actions.append(np.asarray(action, np.float64).copy())
+            return super().step(action)
+
+    spec = ToyPointEnv().spec
+    agent = Agent.build(tiny_cfg("skill_critic"), spec, tiny_skill_model(spec, H=H), 0)
+    agent.ll_finetune = True  # act with the LL policy (after the warm-up), which samples
+    zs = []
+    select = agent.select_skill
+    agent.select_skill = lambda obs, deterministic=False: zs.append(select(obs, deterministic)) or zs[-1]
+
+    def actions_and_skills(episodes=2, **kw):
+        env = Recording()
+        zs.clear()
+        before = agent.hl_gen.get_state(), agent.ll_gen.get_state()
+        evaluation_rollouts(agent, env, episodes, 0, **kw)
+        assert torch.equal(agent.hl_gen.get_state(), before[0]) and torch.equal(agent.ll_gen.get_state(), before[1])
+        return np.array(env.actions), np.array(zs)
+
+    a_mean, z_mean = actions_and_skills()
+    a_hl, z_hl = actions_and_skills(hl_sample=True)
+    a_ll, z_ll = actions_and_skills(ll_sample=True)
+    a_both, z_both = actions_and_skills(hl_sample=True, ll_sample=True)
+    assert a_mean.shape == a_hl.shape == a_ll.shape == a_both.shape == (60, 2)
+    np.testing.assert_array_equal(a_mean, actions_and_skills()[0])  # the evaluation itself is unchanged
+    # the HL samples only with hl_sample; the LL samples only with ll_sample
+    assert not np.allclose(z_hl, z_mean) and np.array_equal(z_both[:1], z_hl[:1])  # same draw, same state
+    np.testing.assert_array_equal(z_ll[:1], z_mean[:1])  # same state, same mean skill
+    assert not np.allclose(a_ll, a_mean) and not np.allclose(a_both, a_hl)
+    # a sampled episode repeats, also when other episodes (and other sampling) ran before it
+    np.testing.assert_array_equal(actions_and_skills(hl_sample=True, ll_sample=True)[0], a_both)
+    a_one, _ = actions_and_skills(episodes=1, hl_sample=True, ll_sample=True)
+    np.testing.assert_array_equal(a_one, a_both[:30])

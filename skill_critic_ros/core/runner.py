@@ -104,14 +104,16 @@ class EpisodeStats:
             self.success, self.time_to_goal = True, float(self.length)
 
 
-def rollout(agent: Agent, env, seed: int, deterministic: bool = True) -> EpisodeStats:
-    """One full episode with ``agent`` (HL every H steps, LL every step)."""
+def rollout(agent: Agent, env, seed: int, deterministic: bool = True, ll_deterministic: bool | None = None) -> EpisodeStats:
+    """One full episode with ``agent`` (HL every H steps, LL every step); the HL acts with its mean if
+    ``deterministic``, the LL if ``ll_deterministic`` (default: the same as the HL)."""
+    ll_deterministic = deterministic if ll_deterministic is None else ll_deterministic
     obs, _ = env.reset(seed=seed)
     stats, k, z = EpisodeStats(), 0, np.zeros(0, np.float32)
     while True:
         if agent.hierarchical and k == 0:
             z = agent.select_skill(obs, deterministic)
-        a = agent.act(obs, z, k, deterministic)
+        a = agent.act(obs, z, k, ll_deterministic)
         obs, r, terminated, truncated, info = env.step(a)
         stats.record(r, info)
         k = (k + 1) % agent.H
@@ -119,9 +121,29 @@ def rollout(agent: Agent, env, seed: int, deterministic: bool = True) -> Episode
             return stats
 
 
-def evaluation_rollouts(agent: Agent, env, episodes: int, seed: int) -> list[EpisodeStats]:
-    """Deterministic policies on the evaluation's fixed episodes 0 .. episodes-1 (the same at every evaluation)."""
-    return [rollout(agent, env, eval_episode_seed(seed, i), deterministic=True) for i in range(episodes)]
+def evaluation_rollouts(agent: Agent, env, episodes: int, seed: int, hl_sample: bool = False,
+                        ll_sample: bool = False) -> list[EpisodeStats]:
+    """The policies on the evaluation's fixed episodes 0 .. episodes-1 (the same at every evaluation):
+    deterministic (the evaluation), or with the HL's and/or the LL's samples as in training (a diagnostic).
+
+    A sampled episode i draws from the agent's generators seeded with that episode's reset seed, so it is
+    the same whatever ran before; the generators' states are put back afterwards, so a sampled
+    evaluation of a learner's agent consumes none of its training randomness.
+    """
+    if not (hl_sample or ll_sample):
+        return [rollout(agent, env, eval_episode_seed(seed, i), deterministic=True) for i in range(episodes)]
+    saved = agent.hl_gen.get_state(), agent.ll_gen.get_state()
+    try:
+        runs = []
+        for i in range(episodes):
+            s = eval_episode_seed(seed, i)
+            agent.hl_gen.manual_seed(2 * s + 1)
+            agent.ll_gen.manual_seed(2 * s + 2)
+            runs.append(rollout(agent, env, s, deterministic=not hl_sample, ll_deterministic=not ll_sample))
+        return runs
+    finally:
+        agent.hl_gen.set_state(saved[0])
+        agent.ll_gen.set_state(saved[1])
 
 
 def evaluate(agent: Agent, env, episodes: int, seed: int) -> dict[str, float]:
