@@ -375,3 +375,33 @@ def test_sampled_evaluation_rollouts_repeat_and_leave_the_agents_randomness_alon
     np.testing.assert_array_equal(actions_and_skills(hl_sample=True, ll_sample=True)[0], a_both)
     a_one, _ = actions_and_skills(episodes=1, hl_sample=True, ll_sample=True)
     np.testing.assert_array_equal(a_one, a_both[:30])
+
+
+def test_a_run_resumes_from_a_copied_stage1_and_refuses_another(tmp_path):
+    """A copied (or moved) runs root: the checkpoint names the old skill checkpoint path; resuming with the
+    same model at another path continues the run, a different model at that path is refused."""
+    sm = tiny_skill_model(ToyPointEnv().spec, H=H)
+    spec = ToyPointEnv().spec
+    first, copy, other = tmp_path / "a" / "skills.pt", tmp_path / "b" / "skills.pt", tmp_path / "c" / "skills.pt"
+    for p in (first, copy, other):
+        p.parent.mkdir()
+    save_skill_checkpoint(first, sm, {"env_spec": spec.to_dict(), "made": "first"})
+    save_skill_checkpoint(copy, sm, {"env_spec": spec.to_dict(), "made": "again"})  # same weights, other meta
+    save_skill_checkpoint(other, tiny_skill_model(spec, H=H, seed=1), {"env_spec": spec.to_dict()})
+    base = dict(hl_warmup_steps=20, learning_starts=8, log_interval=10)
+    full = _run(tiny_cfg("skill_critic", total_steps=60, run_dir=str(tmp_path / "full"), skill_checkpoint=str(first),
+                         **base), sm)
+    _run(tiny_cfg("skill_critic", total_steps=30, run_dir=str(tmp_path / "moved"), skill_checkpoint=str(first),
+                  **base), sm)
+    moved = _run(tiny_cfg("skill_critic", total_steps=60, run_dir=str(tmp_path / "moved"), resume=True,
+                          skill_checkpoint=str(copy), **base), sm)
+    sa, sb = full["learner"].state_dict(), moved["learner"].state_dict()
+    sa.pop("config"), sb.pop("config")
+    _assert_same(sa, sb)
+    with pytest.raises(CheckpointMismatchError, match="skill_checkpoint.*other content"):
+        _run(tiny_cfg("skill_critic", total_steps=90, run_dir=str(tmp_path / "moved"), resume=True,
+                      skill_checkpoint=str(other), **base), sm)
+    copy.unlink()  # the checkpoint's own file gone and another one named: nothing to compare, refused
+    with pytest.raises(CheckpointMismatchError, match="skill_checkpoint"):
+        _run(tiny_cfg("skill_critic", total_steps=90, run_dir=str(tmp_path / "moved"), resume=True,
+                      skill_checkpoint=str(first).replace("/a/", "/gone/"), **base), sm)

@@ -33,6 +33,7 @@ same RNG streams -- which pairs the two methods on one warm-up (tested against a
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 import sys
@@ -289,12 +290,44 @@ def load_demos(cfg: AlgoConfig):
     return load_dataset(cfg.path("dataset"))
 
 
+# Input files a run may find at another path than its checkpoint names (a copied or moved runs root), as
+# long as both files exist and hold the same content: the Stage 1 model (its weights' digest) and the
+# demonstrations (their fingerprint).
+MOVABLE_INPUTS = ("skill_checkpoint", "dataset")
+
+
+def same_input_content(name: str, a: str, b: str) -> bool:
+    """Whether the files ``a`` and ``b`` of the input parameter ``name`` (MOVABLE_INPUTS) hold the same
+    content; False if either cannot be read."""
+    try:
+        if name == "skill_checkpoint":
+            from skill_critic_ros.core.skills import skill_weights_sha256
+
+            return skill_weights_sha256(a) == skill_weights_sha256(b)
+        from sim_bridge.dataset import load_dataset
+
+        return load_dataset(a).fingerprint() == load_dataset(b).fingerprint()
+    except (OSError, ValueError, KeyError, CheckpointError):
+        return False
+
+
 def config_changes(saved: dict, cfg: AlgoConfig, allowed: frozenset) -> str:
     """The parameters outside ``allowed`` in which ``cfg`` differs from a checkpoint's config, as text
-    ("name: checkpoint A vs now B, ..."; "" if none); a config older than ADDED_PARAMS is filled in first."""
+    ("name: checkpoint A vs now B, ..."; "" if none); a config older than ADDED_PARAMS is filled in first.
+    A MOVABLE_INPUTS path that differs counts only if the two files' contents differ (or one is missing)."""
     now, saved = cfg.to_dict(), AlgoConfig.saved_config(saved)
-    return ", ".join(f"{k}: checkpoint {saved.get(k)!r} vs now {now[k]!r}"
-                     for k in sorted(now) if k not in allowed and saved.get(k) != now[k])
+    changes = []
+    for k in sorted(now):
+        if k in allowed or saved.get(k) == now[k]:
+            continue
+        if k in MOVABLE_INPUTS and saved.get(k) and now[k]:
+            old_path = dataclasses.replace(cfg, **{k: saved[k]}).path(k)  # its {task} etc. as now's
+            if same_input_content(k, old_path, cfg.path(k)):
+                continue
+            changes.append(f"{k}: checkpoint {saved.get(k)!r} vs now {now[k]!r} (other content, or a file is missing)")
+            continue
+        changes.append(f"{k}: checkpoint {saved.get(k)!r} vs now {now[k]!r}")
+    return ", ".join(changes)
 
 
 def check_resumable(saved: dict, cfg: AlgoConfig) -> None:
