@@ -44,6 +44,13 @@ def _checkpoint(path: Path) -> Path:
     return path / CHECKPOINT_NAME if path.is_dir() else path
 
 
+def short_name(ckpt: Path) -> str:
+    """A checkpoint's label: its run directory's name, with the file's name unless it is checkpoint.pt."""
+    from skill_critic_ros.core.runner import CHECKPOINT_NAME
+
+    return ckpt.parent.name if ckpt.name == CHECKPOINT_NAME else f"{ckpt.parent.name}/{ckpt.name}"
+
+
 def load_level(agent, cfg, level: str, path: Path) -> None:
     """Put the ``level`` ("hl" or "ll") policy of the checkpoint at ``path`` into ``agent`` (built from
     ``cfg``); ValueError unless that checkpoint is of the same algorithm on the same Stage 1 and task."""
@@ -70,7 +77,7 @@ def eval_run(path: Path, episodes: int, mode: str = "mean", hl_from: Path | None
     (``mode`` "mean"), or with the HL's and/or LL's samples (``MODES``); with ``hl_from`` / ``ll_from``
     that level's policy is another checkpoint's (``load_level``)."""
     from benchmarks.report import PositionTrace, final_agent
-    from skill_critic_ros.core.runner import CHECKPOINT_NAME, evaluation_rollouts
+    from skill_critic_ros.core.runner import evaluation_rollouts
 
     ckpt = _checkpoint(path)
     state, cfg, env, agent = final_agent(ckpt)
@@ -82,8 +89,9 @@ def eval_run(path: Path, episodes: int, mode: str = "mean", hl_from: Path | None
     runs = evaluation_rollouts(agent, traced, episodes, cfg.seed, hl_sample=hl_sample, ll_sample=ll_sample)
     env.close()
     reached = [r.time_to_goal for r in runs if r.success]
-    name = ckpt.parent.name if ckpt.name == CHECKPOINT_NAME else str(ckpt)
-    name += "".join(f" ({lv} from {o})" for lv, o in (("HL", hl_from), ("LL", ll_from)) if o is not None)
+    name = short_name(ckpt)
+    name += "".join(f" ({lv} from {short_name(_checkpoint(o))})" for lv, o in (("HL", hl_from), ("LL", ll_from))
+                    if o is not None)
     return {"run": name,
             "algo": cfg.algo, "mode": mode, "seed": cfg.seed, "env_steps": int(state["env_steps"]),
             "returns": [float(r.ret) for r in runs], "successes": [bool(r.success) for r in runs],

@@ -471,7 +471,8 @@ def test_eval_run_takes_one_level_from_another_checkpoint_of_the_same_run(tiny, 
     with pytest.raises(ValueError, match="algo"):
         eval_run.load_level(agent, cfg, "hl", tiny["runs"]["sac"])
     r = eval_run.eval_run(d, 1, hl_from=other)
-    assert r["run"] == f"skill_critic_s0 (HL from {other})" and state["env_steps"] == r["env_steps"]
+    assert r["run"] == f"skill_critic_s0 (HL from {tmp_path.name}/other.pt)" and state["env_steps"] == r["env_steps"]
+    assert eval_run.eval_run(d, 1, ll_from=d)["run"] == "skill_critic_s0 (LL from skill_critic_s0)"
 
 
 def test_archive_prefers_the_longer_run_and_drops_a_stale_rollout(tiny, tmp_path):
