@@ -405,3 +405,18 @@ def test_a_run_resumes_from_a_copied_stage1_and_refuses_another(tmp_path):
     with pytest.raises(CheckpointMismatchError, match="skill_checkpoint"):
         _run(tiny_cfg("skill_critic", total_steps=90, run_dir=str(tmp_path / "moved"), resume=True,
                       skill_checkpoint=str(first).replace("/a/", "/gone/"), **base), sm)
+
+
+def test_demonstrations_at_another_path_count_as_the_same_input_by_content(tmp_path):
+    """runner.same_input_content('dataset', ...): the same data written twice (other 'created' time) is
+    the same input; other data, or a missing file, is not."""
+    from sim_bridge.dataset import write_dataset
+    from skill_critic_ros.core.runner import same_input_content
+    from test_dataset import META, make_episodes
+
+    a = write_dataset(tmp_path / "a.h5", make_episodes(seed=0), META)
+    b = write_dataset(tmp_path / "b.h5", make_episodes(seed=0), META)
+    c = write_dataset(tmp_path / "c.h5", make_episodes(seed=1), META)
+    assert same_input_content("dataset", str(a), str(b))
+    assert not same_input_content("dataset", str(a), str(c))
+    assert not same_input_content("dataset", str(a), str(tmp_path / "gone.h5"))

@@ -105,7 +105,8 @@ class EpisodeStats:
             self.success, self.time_to_goal = True, float(self.length)
 
 
-def rollout(agent: Agent, env, seed: int, deterministic: bool = True, ll_deterministic: bool | None = None) -> EpisodeStats:
+def rollout(agent: Agent, env, seed: int, deterministic: bool = True,
+            ll_deterministic: bool | None = None) -> EpisodeStats:
     """One full episode with ``agent`` (HL every H steps, LL every step); the HL acts with its mean if
     ``deterministic``, the LL if ``ll_deterministic`` (default: the same as the HL)."""
     ll_deterministic = deterministic if ll_deterministic is None else ll_deterministic
