@@ -56,7 +56,6 @@ def load_level(agent, cfg, level: str, path: Path) -> None:
     ``cfg``); ValueError unless that checkpoint is of the same algorithm on the same Stage 1 and task."""
     from skill_critic_ros.core.algo import AlgoConfig
     from skill_critic_ros.core.io import safe_torch_load
-
     from skill_critic_ros.core.skills import skill_weights_sha256
 
     other = safe_torch_load(_checkpoint(path))
@@ -127,12 +126,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
     print(f"| run | algo | policies | seed | env steps | mean return ({args.episodes} episodes) | at the goal | "
-          "time to goal (those at the goal) | returns of the run's own evaluation episodes |")
+          "time to goal (those at the goal) | returns of the first eval_episodes (with mean: the run's own evaluation) |")
     print("|---|---|---|---|---|---|---|---|---|")
+    from skill_critic_ros.core.io import CheckpointError
+
     rows = []
     for path in args.runs:
         for mode in args.modes:
-            r = eval_run(path, args.episodes, mode, args.hl_from, args.ll_from)
+            try:
+                r = eval_run(path, args.episodes, mode, args.hl_from, args.ll_from)
+            except (ValueError, CheckpointError, OSError) as e:
+                print(f"eval_run: {path}: {e}", file=sys.stderr)
+                return 2
             rows.append(r)
             first = ", ".join(f"{x:.0f}" for x in r["returns"][: r["eval_episodes"]])
             ttg = "-" if math.isnan(r["time_to_goal"]) else f"{r['time_to_goal']:.0f}"

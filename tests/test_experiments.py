@@ -470,6 +470,7 @@ def test_eval_run_takes_one_level_from_another_checkpoint_of_the_same_run(tiny, 
         assert torch.equal(v, shifted["learner"]["agent"]["ll"][k]), k
     with pytest.raises(ValueError, match="algo"):
         eval_run.load_level(agent, cfg, "hl", tiny["runs"]["sac"])
+    assert eval_run.main([str(d), "--episodes", "1", "--hl-from", str(tiny["runs"]["sac"])]) == 2  # said, not raised
     r = eval_run.eval_run(d, 1, hl_from=other)
     assert r["run"] == f"skill_critic_s0 (HL from {tmp_path.name}/other.pt)" and state["env_steps"] == r["env_steps"]
     assert eval_run.eval_run(d, 1, ll_from=d)["run"] == "skill_critic_s0 (LL from skill_critic_s0)"
