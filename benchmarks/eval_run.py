@@ -56,46 +56,64 @@ def load_level(agent, cfg, level: str, path: Path) -> None:
     ``cfg``); ValueError unless that checkpoint is of the same algorithm on the same Stage 1 and task."""
     from skill_critic_ros.core.algo import AlgoConfig
     from skill_critic_ros.core.io import safe_torch_load
-    from skill_critic_ros.core.skills import skill_weights_sha256
+    from skill_critic_ros.core.runner import same_input_content
 
     other = safe_torch_load(_checkpoint(path))
     ocfg = AlgoConfig.from_saved(other["config"])
     for name in ("algo", "task"):
         if getattr(ocfg, name) != getattr(cfg, name):
             raise ValueError(f"{path}: {name} {getattr(ocfg, name)!r} is not the run's {getattr(cfg, name)!r}")
-    if ocfg.skill_checkpoint != cfg.skill_checkpoint and (
-            skill_weights_sha256(ocfg.skill_checkpoint) != skill_weights_sha256(cfg.skill_checkpoint)):
-        raise ValueError(f"{path}: its Stage 1 ({ocfg.skill_checkpoint}) is not the run's ({cfg.skill_checkpoint})")
+    mine, theirs = cfg.path("skill_checkpoint"), ocfg.path("skill_checkpoint")
+    if theirs != mine and not same_input_content("skill_checkpoint", theirs, mine):
+        raise ValueError(f"{path}: its Stage 1 ({theirs}) is not the run's ({mine}), or cannot be read")
     weights = other["learner"]["agent"][level]
     (agent.load_hl_state_dict if level == "hl" else agent.load_ll_state_dict)(weights)
 
 
-def eval_run(path: Path, episodes: int, mode: str = "mean", hl_from: Path | None = None,
-             ll_from: Path | None = None) -> dict:
-    """Roll out the final policies of the run at ``path`` (a run directory or checkpoint.pt): deterministic
-    (``mode`` "mean"), or with the HL's and/or LL's samples (``MODES``); with ``hl_from`` / ``ll_from``
-    that level's policy is another checkpoint's (``load_level``)."""
-    from benchmarks.report import PositionTrace, final_agent
-    from skill_critic_ros.core.runner import evaluation_rollouts
+def load_run(path: Path, hl_from: Path | None = None, ll_from: Path | None = None) -> dict:
+    """The final policies of the run at ``path`` (a run directory or checkpoint.pt), with ``hl_from`` /
+    ``ll_from`` that level's policy from another checkpoint (``load_level``): its label, state, config,
+    environment and agent, for ``rollouts``."""
+    from benchmarks.report import final_agent
 
     ckpt = _checkpoint(path)
     state, cfg, env, agent = final_agent(ckpt)
     for level, other in (("hl", hl_from), ("ll", ll_from)):
         if other is not None:
             load_level(agent, cfg, level, other)
-    hl_sample, ll_sample = MODES[mode]
-    traced = PositionTrace(env)
-    runs = evaluation_rollouts(agent, traced, episodes, cfg.seed, hl_sample=hl_sample, ll_sample=ll_sample)
-    env.close()
-    reached = [r.time_to_goal for r in runs if r.success]
     name = short_name(ckpt)
     name += "".join(f" ({lv} from {short_name(_checkpoint(o))})" for lv, o in (("HL", hl_from), ("LL", ll_from))
                     if o is not None)
-    return {"run": name,
-            "algo": cfg.algo, "mode": mode, "seed": cfg.seed, "env_steps": int(state["env_steps"]),
+    return {"run": name, "state": state, "cfg": cfg, "env": env, "agent": agent}
+
+
+def rollouts(loaded: dict, episodes: int, mode: str = "mean") -> dict:
+    """``episodes`` evaluation episodes of a ``load_run`` result: deterministic (``mode`` "mean"), or with
+    the HL's and/or LL's samples (``MODES``). One table row (returns, successes, time to goal, episode 0's
+    positions)."""
+    from benchmarks.report import PositionTrace
+    from skill_critic_ros.core.runner import evaluation_rollouts
+
+    cfg = loaded["cfg"]
+    hl_sample, ll_sample = MODES[mode]
+    traced = PositionTrace(loaded["env"])
+    runs = evaluation_rollouts(loaded["agent"], traced, episodes, cfg.seed, hl_sample=hl_sample, ll_sample=ll_sample)
+    reached = [r.time_to_goal for r in runs if r.success]
+    return {"run": loaded["run"],
+            "algo": cfg.algo, "mode": mode, "seed": cfg.seed, "env_steps": int(loaded["state"]["env_steps"]),
             "returns": [float(r.ret) for r in runs], "successes": [bool(r.success) for r in runs],
             "time_to_goal": float(np.mean(reached)) if reached else math.nan, "eval_episodes": cfg.eval_episodes,
             "task": cfg.task, "xy": np.array(traced.episodes[0])}
+
+
+def eval_run(path: Path, episodes: int, mode: str = "mean", hl_from: Path | None = None,
+             ll_from: Path | None = None) -> dict:
+    """``rollouts`` of ``load_run(path, hl_from, ll_from)`` in one ``mode``."""
+    loaded = load_run(path, hl_from, ll_from)
+    try:
+        return rollouts(loaded, episodes, mode)
+    finally:
+        loaded["env"].close()
 
 
 def plot_rows(rows: list[dict], path: Path) -> Path | None:
@@ -113,6 +131,8 @@ def plot_rows(rows: list[dict], path: Path) -> Path | None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from skill_critic_ros.core.io import CheckpointError
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", type=Path, help="run directories or checkpoint.pt files")
     ap.add_argument("--episodes", type=int, default=20, help="evaluation episodes per run (default 20)")
@@ -128,21 +148,21 @@ def main(argv: list[str] | None = None) -> int:
     print(f"| run | algo | policies | seed | env steps | mean return ({args.episodes} episodes) | at the goal | "
           "time to goal (those at the goal) | returns of the first eval_episodes (with mean: the run's own evaluation) |")
     print("|---|---|---|---|---|---|---|---|---|")
-    from skill_critic_ros.core.io import CheckpointError
-
     rows = []
     for path in args.runs:
+        try:
+            loaded = load_run(path, args.hl_from, args.ll_from)  # once per run, for all its modes
+        except (ValueError, CheckpointError, OSError) as e:
+            print(f"eval_run: {path}: {e}", file=sys.stderr)
+            return 2
         for mode in args.modes:
-            try:
-                r = eval_run(path, args.episodes, mode, args.hl_from, args.ll_from)
-            except (ValueError, CheckpointError, OSError) as e:
-                print(f"eval_run: {path}: {e}", file=sys.stderr)
-                return 2
+            r = rollouts(loaded, args.episodes, mode)
             rows.append(r)
             first = ", ".join(f"{x:.0f}" for x in r["returns"][: r["eval_episodes"]])
             ttg = "-" if math.isnan(r["time_to_goal"]) else f"{r['time_to_goal']:.0f}"
             print(f"| {r['run']} | {r['algo']} | {mode} | {r['seed']} | {r['env_steps']} | {np.mean(r['returns']):.0f} | "
                   f"{sum(r['successes'])}/{len(r['successes'])} | {ttg} | {first} |", flush=True)
+        loaded["env"].close()
     if args.plot is not None:
         tasks = {r["task"] for r in rows}
         if len(tasks) > 1:
