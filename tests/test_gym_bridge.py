@@ -291,7 +291,10 @@ def test_unchanged_policy_and_trainer_nodes_train_on_pendulum(tmp_path):
            "--log-dir", str(tmp_path / "logs")]
     for p in (f"skill_checkpoint:={skills}", f"run_dir:={run_dir}", f"total_steps:={total}", "learning_starts:=100",
               "hl_warmup_steps:=300", "batch_size_hl:=16", "batch_size_ll:=16", "critic_hidden:=[32, 32]",
-              "eval_interval:=0", "eval_episodes:=1", "checkpoint_interval:=0", "tensorboard:=false"):
+              "eval_interval:=0", "eval_episodes:=1", "checkpoint_interval:=0", "tensorboard:=false",
+              # tick 0 waits for our watcher too (the bring-up's 3 readers of 'state' + 1): the whole run can
+              # take less time than a late DDS match, and a watcher that never matched the trainer saw nothing
+              "gym_bridge.wait_for_subscribers:=4"):
         cmd += ["-p", p]
     child = Child(cmd, tmp_path / "bringup.log")
     ctx = rclpy.Context()
@@ -300,9 +303,13 @@ def test_unchanged_policy_and_trainer_nodes_train_on_pendulum(tmp_path):
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     got: list = []
-    node.create_subscription(UInt8MultiArray, topics.policy_weights("ll"),
-                             lambda m: got.append(weights_msg.decode(m, "ll")), qos.POLICY_WEIGHTS)
+    weights_sub = node.create_subscription(UInt8MultiArray, topics.policy_weights("ll"),
+                                           lambda m: got.append(weights_msg.decode(m, "ll")), qos.POLICY_WEIGHTS)
     try:
+        # matched with the trainer's weights publisher first, then release the simulation by subscribing to
+        # 'state': every weights version published from tick 0 on reaches us
+        spin_until(ex, lambda: weights_sub.get_publisher_count() >= 1, 120, "the trainer's weights publisher", child)
+        node.create_subscription(JointState, topics.STATE, lambda m: None, qos.STATE)
         spin_until(ex, lambda: child.proc.poll() is not None, 120, "the bring-up to finish")
     finally:
         ex.shutdown(timeout_sec=0.0)
