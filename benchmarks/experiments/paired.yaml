@@ -33,3 +33,9 @@ variants:
      set: {warmup_checkpoint: true, delta_z: 10.0, max_step_reward: 1.0}}
   - {name: spirl_dz10_clip, task: diagonal_maze, algo: spirl, fork_from: skill_critic_dz10_clip,
      set: {delta_z: 10.0, max_step_reward: 1.0}}
+  # Diagnostic of the co-adaptation seen on seed 4 of the Intel build (BENCHMARKS.md, the part on seed 4):
+  # Skill-Critic from the same warm-up checkpoint with the LL held closer to the action prior (delta_a 40
+  # instead of the reference 80; the LL sat 67-94 nats from the prior). One fork of the clipped pair's warm-up.
+  #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --seeds 4 --variants skill_critic_dz10_clip_da40 --stage1-skills benchmarks/results/stage1-medium-4bcfd96f/skills.pt
+  - {name: skill_critic_dz10_clip_da40, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_dz10_clip,
+     set: {delta_z: 10.0, max_step_reward: 1.0, delta_a: 40.0}}
