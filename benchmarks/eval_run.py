@@ -155,14 +155,17 @@ def main(argv: list[str] | None = None) -> int:
         except (ValueError, CheckpointError, OSError) as e:
             print(f"eval_run: {path}: {e}", file=sys.stderr)
             return 2
-        for mode in args.modes:
-            r = rollouts(loaded, args.episodes, mode)
-            rows.append(r)
-            first = ", ".join(f"{x:.0f}" for x in r["returns"][: r["eval_episodes"]])
-            ttg = "-" if math.isnan(r["time_to_goal"]) else f"{r['time_to_goal']:.0f}"
-            print(f"| {r['run']} | {r['algo']} | {mode} | {r['seed']} | {r['env_steps']} | {np.mean(r['returns']):.0f} | "
-                  f"{sum(r['successes'])}/{len(r['successes'])} | {ttg} | {first} |", flush=True)
-        loaded["env"].close()
+        try:
+            for mode in args.modes:
+                r = rollouts(loaded, args.episodes, mode)
+                rows.append(r)
+                first = ", ".join(f"{x:.0f}" for x in r["returns"][: r["eval_episodes"]])
+                ttg = "-" if math.isnan(r["time_to_goal"]) else f"{r['time_to_goal']:.0f}"
+                print(f"| {r['run']} | {r['algo']} | {mode} | {r['seed']} | {r['env_steps']} | "
+                      f"{np.mean(r['returns']):.0f} | {sum(r['successes'])}/{len(r['successes'])} | {ttg} | {first} |",
+                      flush=True)
+        finally:
+            loaded["env"].close()  # as eval_run() does, also when a rollout raises
     if args.plot is not None:
         tasks = {r["task"] for r in rows}
         if len(tasks) > 1:
