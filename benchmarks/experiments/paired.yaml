@@ -39,3 +39,15 @@ variants:
   #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --seeds 4 --variants skill_critic_dz10_clip_da40 --stage1-skills benchmarks/results/stage1-medium-4bcfd96f/skills.pt
   - {name: skill_critic_dz10_clip_da40, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_dz10_clip,
      set: {delta_z: 10.0, max_step_reward: 1.0, delta_a: 40.0}}
+  # The paper's LL ablations of Fig. 7 (Diagonal Maze, after the HL warm-up) at the budget where Skill-Critic
+  # reaches the goal here: forks of the clipped pair's warm-up with one LL setting changed each (the default is
+  # skill_critic_dz10_clip: action prior, log sigma_a -3, delta_a 80; the second delta_a is the da40 variant
+  # above). Same diagnostic HL settings as their source, so these compare LL settings, not the reference's HL.
+  # (The Q^a-target ablation, Fig. 6, is the paper's on Curvy Tunnel: ablations.yaml.)
+  #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --seeds 0 1 2 --variants skill_critic_dz10_clip_uniform skill_critic_dz10_clip_lsa_m1 skill_critic_dz10_clip_lsa_m5 skill_critic_dz10_clip_da40 --stage1-skills benchmarks/results/stage1-medium-4bcfd96f/skills.pt
+  - {name: skill_critic_dz10_clip_uniform, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_dz10_clip,
+     set: {delta_z: 10.0, max_step_reward: 1.0, ll_prior: uniform}}
+  - {name: skill_critic_dz10_clip_lsa_m1, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_dz10_clip,
+     set: {delta_z: 10.0, max_step_reward: 1.0, log_sigma_a: -1.0}}
+  - {name: skill_critic_dz10_clip_lsa_m5, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_dz10_clip,
+     set: {delta_z: 10.0, max_step_reward: 1.0, log_sigma_a: -5.0}}
