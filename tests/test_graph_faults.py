@@ -105,6 +105,10 @@ class Graph:
     def stop(self) -> dict[str, int]:
         return self.group.stop_all(timeout=20)
 
+    def exit_logs(self, codes: dict[str, int]) -> str:
+        """The output tails of the nodes that did not exit with 0 (the message of a failed exit-code check)."""
+        return "\n".join(f"--- {n} exited {c} ---\n{self.group.output(n)[-3000:]}" for n, c in codes.items() if c != 0)
+
     def final(self, name: str) -> dict[str, float]:
         """The counters of the node's shutdown summary (its last 'shutting down:' line)."""
         line = next(ln for ln in reversed(self.group.output(name).splitlines()) if "shutting down: " in ln)
@@ -215,7 +219,7 @@ def test_malformed_non_finite_and_stale_messages_on_every_input_are_counted(tmp_
         g.wait_trainer_done(peer, 120)
     finally:
         codes = g.stop()
-    assert len(injected) == 2 and codes == {n: 0 for n in NODES}
+    assert len(injected) == 2 and codes == {n: 0 for n in NODES}, g.exit_logs(codes)
     sim, sel, ll, tr = (g.final(n) for n in NODES)
 
     def dropped(final: dict, key: str) -> float:
@@ -276,7 +280,7 @@ def test_a_reset_inside_a_skill_restarts_the_skill_with_the_episode(tmp_path, sk
         peer.spin_for_messages()
     finally:
         codes = g.stop()
-    assert sent and codes == {n: 0 for n in NODES}
+    assert sent and codes == {n: 0 for n in NODES}, g.exit_logs(codes)
     states = peer.states
     first = next(s for s in states if s.episode == 1)
     last = next(s for s in states if s.tick == first.tick - 1)
@@ -332,7 +336,7 @@ def test_a_restarted_policy_node_gets_the_newest_weights_at_once(tmp_path, skill
         g.wait_trainer_done(peer, 120)
     finally:
         codes = g.stop()
-    assert codes == {n: 0 for n in NODES}
+    assert codes == {n: 0 for n in NODES}, g.exit_logs(codes)
     # acted before any newer weights existed (or no newer ones came at all before that action)
     assert not newer or min(newer) > first_action_at, (version, newer, killed_at, first_action_at)
     ll = g.final("ll_policy")
@@ -413,7 +417,7 @@ def test_trainer_restart_non_gated_resumes_while_the_policies_keep_acting(tmp_pa
     finally:
         codes = g.stop()
     assert out["during"] >= 200
-    assert codes == {n: 0 for n in NODES}
+    assert codes == {n: 0 for n in NODES}, g.exit_logs(codes)
     _check_restarted_run(g, out, total, gated=False)
 
 
@@ -436,7 +440,7 @@ def test_trainer_restart_gated_holds_the_sim_then_resumes(tmp_path, skills, peer
     finally:
         codes = g.stop()
     assert out["during"] <= 8  # at most the permit window that was granted before the kill
-    assert codes == {n: 0 for n in NODES}
+    assert codes == {n: 0 for n in NODES}, g.exit_logs(codes)
     _check_restarted_run(g, out, total, gated=True)
     # no action timeout from the kill on (start-up may cost a few: README, known limitations)
     timeouts = [ln for ln in g.group.output("sim_bridge").splitlines() if "no action within" in ln]
