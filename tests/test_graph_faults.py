@@ -85,11 +85,15 @@ class Graph:
                 self.group.start(ProcSpec(n.name, n.argv(self.plan.files, self.plan.namespace),
                                           log_path=self.plan.log_dir / f"{n.name}.log"))
 
+    def exit_report(self, name: str, rc: int) -> str:
+        """A node's exit code with the tail of its output (the message of a failed check)."""
+        return f"{name} exited with {rc}:\n{self.group.output(name)[-4000:]}"
+
     def check_alive(self, *names: str) -> bool:
         for n in names or tuple(self.group.procs):
             rc = self.group.procs[n].popen.poll()
             if rc is not None:
-                raise AssertionError(f"{n} exited with {rc}:\n{self.group.output(n)[-4000:]}")
+                raise AssertionError(self.exit_report(n, rc))
         return False
 
     def wait_trainer_done(self, peer: Peer, timeout: float) -> None:
@@ -106,8 +110,8 @@ class Graph:
         return self.group.stop_all(timeout=20)
 
     def exit_logs(self, codes: dict[str, int]) -> str:
-        """The output tails of the nodes that did not exit with 0 (the message of a failed exit-code check)."""
-        return "\n".join(f"--- {n} exited {c} ---\n{self.group.output(n)[-3000:]}" for n, c in codes.items() if c != 0)
+        """exit_report of every node that did not exit with 0 (the message of a failed exit-code check)."""
+        return "\n".join(self.exit_report(n, c) for n, c in codes.items() if c != 0)
 
     def final(self, name: str) -> dict[str, float]:
         """The counters of the node's shutdown summary (its last 'shutting down:' line)."""
