@@ -25,7 +25,8 @@ to that node only. An override no started node knows is an error here, before an
 
 Process handling (skill_critic_ros.procman): each node runs in its own process group with its output
 prefixed by its name and written to ``<log dir>/<node>.log``; SIGINT/SIGTERM to this process stops all
-of them (SIGINT, then SIGKILL after ``--stop-timeout`` s). Children get
+of them (SIGINT, then SIGKILL after ``--stop-timeout`` s; a node still running then is first asked for
+its threads' stacks, which land in its log). Children get
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless it is set. Exit status: 0 done; 1 a node exited
 before the end (its name and exit status are printed); 2 bad arguments or a node refused its parameters;
 130 interrupted.
@@ -45,7 +46,7 @@ from typing import Any, Callable, Sequence
 
 from skill_critic_ros import config
 from skill_critic_ros.config import ParamError
-from skill_critic_ros.procman import ProcessGroup, ProcSpec
+from skill_critic_ros.procman import STACK_DUMP_SIGNAL, ProcessGroup, ProcSpec
 
 PROG = "skill_critic_bringup"
 TRAIN, INFER = "train", "infer"
@@ -343,7 +344,7 @@ def run_graph(plan: Plan, args: argparse.Namespace, out=None,
               f"logs in {plan.log_dir}", file=out, flush=True)
         for n in plan.nodes:
             group.start(ProcSpec(n.name, n.argv(plan.files, plan.namespace), env=env,
-                                 log_path=plan.log_dir / f"{n.name}.log"))
+                                 log_path=plan.log_dir / f"{n.name}.log", dump_signal=STACK_DUMP_SIGNAL))
         if on_started is not None:
             on_started(group)
         while True:

@@ -3,8 +3,11 @@
 PyPI has no ``ros2 launch``; this is the pip-only equivalent used by the bring-up command
 (skill_critic_ros.bringup), the demo, the benchmarks and the graph tests. Each child runs in its own
 process group (so a terminal ^C reaches only the parent, which forwards it); stopping sends SIGINT,
-waits, then SIGKILL after a deadline. Output lines are prefixed with the child's name, kept (the last
-``keep_lines``) and optionally written to a per-child log file.
+waits, then SIGKILL after a deadline. A child whose spec names a ``dump_signal`` is sent it just before
+the SIGKILL: every skill_critic_ros node prints the Python stack of each of its threads on
+:data:`STACK_DUMP_SIGNAL` (faulthandler), so the log of a child that hung in its shutdown shows where.
+Output lines are prefixed with the child's name, kept (the last ``keep_lines``) and optionally written
+to a per-child log file.
 """
 from __future__ import annotations
 
@@ -17,6 +20,11 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, Sequence, TextIO
 
+# The signal on which every skill_critic_ros node prints all its threads' Python stacks to stderr and goes
+# on running (nodes.common.run_node registers it with faulthandler): ``kill -USR1 <pid>`` on a stuck node.
+STACK_DUMP_SIGNAL = signal.SIGUSR1
+DUMP_WAIT_S = 1.0  # between the dump signal and the SIGKILL, for the dump to reach the pipe
+
 
 @dataclass
 class ProcSpec:
@@ -25,6 +33,7 @@ class ProcSpec:
     env: dict[str, str] | None = None
     required: bool = True  # if it exits, stop everything
     log_path: str | os.PathLike | None = None  # also write the child's output (unprefixed) to this file
+    dump_signal: int | None = None  # sent before a SIGKILL after the stop deadline (STACK_DUMP_SIGNAL: our nodes)
 
 
 @dataclass
@@ -95,15 +104,7 @@ class ProcessGroup:
         for line in popen.stdout:
             line = line.rstrip("\n")
             with self._lock:
-                m.lines.append(line)
-                m.total += 1
-                if len(m.lines) > self.keep_lines:
-                    del m.lines[: len(m.lines) - self.keep_lines]
-                if self.out is not None:
-                    self.out.write(f"[{name:<{self._width}}] {line}\n")
-                    self.out.flush()
-                if m.log is not None:
-                    m.log.write(line + "\n")
+                self._append(name, m, line)
             if self.on_line is not None:
                 self.on_line(name, line)
         with self._lock:
@@ -169,8 +170,7 @@ class ProcessGroup:
             try:
                 m.popen.wait(timeout)
             except subprocess.TimeoutExpired:
-                _signal_group(m.popen.pid, signal.SIGKILL)
-                m.popen.wait(5)
+                self._kill_hung(name, timeout)
         m.thread.join(timeout=2)
         return m.popen.returncode
 
@@ -187,11 +187,43 @@ class ProcessGroup:
             try:
                 m.popen.wait(max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                _signal_group(m.popen.pid, signal.SIGKILL)
-                m.popen.wait(5)
+                self._kill_hung(n, timeout)
             m.thread.join(timeout=2)
             codes[n] = m.popen.returncode
         return codes
+
+    def _kill_hung(self, name: str, timeout: float) -> None:
+        """A child still running ``timeout`` s after its SIGINT: note it in its output, ask it for its stacks
+        (``spec.dump_signal``, to the child alone), then SIGKILL its process group."""
+        m = self.procs[name]
+        sig = m.spec.dump_signal
+        self._note(name, f"[procman] '{name}' (pid {m.popen.pid}) did not exit within {timeout:g} s of SIGINT; "
+                   + (f"{signal.Signals(sig).name} for its stacks, then SIGKILL" if sig else "SIGKILL"))
+        if sig is not None:
+            try:
+                os.kill(m.popen.pid, sig)
+                m.popen.wait(DUMP_WAIT_S)  # it is not expected to exit: this bounds the time the dump gets
+            except (ProcessLookupError, subprocess.TimeoutExpired):
+                pass
+        _signal_group(m.popen.pid, signal.SIGKILL)
+        m.popen.wait(5)
+
+    def _note(self, name: str, text: str) -> None:
+        """A line of the process manager's own in ``name``'s output (kept lines, group output, log file)."""
+        with self._lock:
+            self._append(name, self.procs[name], text)
+
+    def _append(self, name: str, m: Managed, line: str) -> None:
+        """One output line of ``name``: kept, prefixed to the group's output, logged (holding the lock)."""
+        m.lines.append(line)
+        m.total += 1
+        if len(m.lines) > self.keep_lines:
+            del m.lines[: len(m.lines) - self.keep_lines]
+        if self.out is not None:
+            self.out.write(f"[{name:<{self._width}}] {line}\n")
+            self.out.flush()
+        if m.log is not None:
+            m.log.write(line + "\n")
 
 
 def _signal_group(pid: int, sig: int) -> None:

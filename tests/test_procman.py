@@ -5,7 +5,7 @@ from __future__ import annotations
 import io
 import sys
 
-from skill_critic_ros.procman import ProcessGroup, ProcSpec
+from skill_critic_ros.procman import STACK_DUMP_SIGNAL, ProcessGroup, ProcSpec
 
 PY = sys.executable
 
@@ -78,3 +78,35 @@ def test_kill_and_first_required_exit():
     assert g.first_required_exit() is None  # an optional process may end
     assert g.kill("node") == -9 and not g.running("node")
     assert g.first_required_exit() == ("node", -9)
+
+
+# ignores SIGINT and prints its stacks on the dump signal, as a node that hangs in its shutdown would
+HUNG_NODE = ("import faulthandler, signal, time\n"
+             "from skill_critic_ros.procman import STACK_DUMP_SIGNAL\n"
+             "faulthandler.register(STACK_DUMP_SIGNAL, all_threads=True)\n"
+             "signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+             "def stuck_in_teardown():\n"
+             "    while True: time.sleep(0.05)\n"
+             "print('ready', flush=True)\n"
+             "stuck_in_teardown()\n")
+
+
+def test_a_child_still_running_at_the_deadline_is_asked_for_its_stacks_before_the_sigkill(tmp_path):
+    g = ProcessGroup(out=None)
+    g.start(ProcSpec("hung", [PY, "-c", HUNG_NODE], dump_signal=STACK_DUMP_SIGNAL, log_path=tmp_path / "hung.log"))
+    g.start(ProcSpec("stubborn", [PY, "-c", STUBBORN]))  # no dump_signal: SIGKILL alone
+    for n in ("hung", "stubborn"):
+        assert g.wait_for_line(n, lambda ln: ln == "ready", 30)
+    assert g.stop_all(timeout=1.0) == {"hung": -9, "stubborn": -9}  # the dump signal did not end it
+    out = g.output("hung")
+    note = "[procman] 'hung' (pid "
+    assert f"did not exit within 1 s of SIGINT; {STACK_DUMP_SIGNAL.name} for its stacks, then SIGKILL" in out
+    assert out.index(note) < out.index("in stuck_in_teardown")  # the note, then the dump with the hung frame
+    assert "Current thread" in out or "Thread 0x" in out
+    assert "in stuck_in_teardown" in (tmp_path / "hung.log").read_text()  # the log file has it too
+    assert "did not exit within 1 s of SIGINT; SIGKILL" in g.output("stubborn")
+    assert "Thread 0x" not in g.output("stubborn")
+    g.start(ProcSpec("hung", [PY, "-c", HUNG_NODE], dump_signal=STACK_DUMP_SIGNAL))
+    assert g.wait_for_line("hung", lambda ln: ln == "ready", 30, after=g.line_count("hung"))
+    assert g.stop("hung", timeout=1.0) == -9  # stop() of one child does the same
+    assert g.output("hung").count("in stuck_in_teardown") == 2

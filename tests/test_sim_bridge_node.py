@@ -28,6 +28,7 @@ from msgs_py import step_permit as permit_msg
 from msgs_py import step_request as request_msg
 from ros_helpers import Child, ros_session, sim_bridge_cmd, spin_until
 from sim_bridge import make_env
+from skill_critic_ros.procman import STACK_DUMP_SIGNAL
 
 TASK = "diagonal_maze"
 DT_NS = 10_000_000  # params/sim_bridge.yaml: dt = 0.01
@@ -258,5 +259,18 @@ def test_sigint_before_start_exits_zero(tmp_path):
         finally:
             ex.shutdown(timeout_sec=0.0)
             node.destroy_node()
+    child.proc.send_signal(signal.SIGINT)
+    assert child.wait(timeout=20) == 0, child.log
+
+
+def test_the_stack_dump_signal_prints_every_thread_and_the_node_goes_on(tmp_path):
+    """SIGUSR1 (procman.STACK_DUMP_SIGNAL, what the process manager sends a node that hangs past its stop
+    deadline) prints the Python stack of each thread; the node keeps running and still exits 0 on SIGINT."""
+    child = Child(sim_bridge_cmd(f"task:={TASK}", "wait_for_subscribers:=5"), tmp_path / "sim.log")
+    child.wait_for_output("up, mode=", 60)
+    child.proc.send_signal(STACK_DUMP_SIGNAL)
+    child.wait_for_output("in run_node", 30)  # the main thread's frames, down to the node's main loop
+    assert "Current thread" in child.log or "Thread 0x" in child.log
+    assert child.proc.poll() is None
     child.proc.send_signal(signal.SIGINT)
     assert child.wait(timeout=20) == 0, child.log

@@ -15,12 +15,16 @@
   be running when it goes. A first SIGINT therefore never raises KeyboardInterrupt (which would abort
   that callback at an arbitrary bytecode: the EventsExecutor logs it as FATAL), and every callback of a
   ``ParamNode`` that fails because the context went away under it ends quietly.
+- A stuck node can be asked where it is: SIGUSR1 (``procman.STACK_DUMP_SIGNAL``) prints the Python stack
+  of every thread to stderr (faulthandler) and the node goes on. The process manager sends it to a node
+  that has not exited by its stop deadline, just before the SIGKILL.
 - :func:`log_startup`: one line with mode, topics and parameters.
 - :class:`DropCounter`: log (rate-limited), count and drop malformed or stale messages.
 """
 from __future__ import annotations
 
 import atexit
+import faulthandler
 import gc
 import math
 import os
@@ -40,6 +44,7 @@ from rclpy.parameter import Parameter
 from msgs_py import DecodeError
 from skill_critic_ros import config
 from skill_critic_ros.config import Param, ParamError
+from skill_critic_ros.procman import STACK_DUMP_SIGNAL
 
 INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
 EXIT_OK, EXIT_BAD_PARAM = 0, 2
@@ -228,6 +233,7 @@ def run_node(node_factory: Callable[[list[str]], Node], argv: Sequence[str] | No
     except ParamError as e:
         print(f"{prog}: {e}", file=sys.stderr)
         return EXIT_BAD_PARAM
+    _register_stack_dump()
     sigint = _FirstSigintOnly()
     # Exit promptly: freeze the heap at exit, so the interpreter's final collections skip it (over torch's
     # objects they took ~1 s of a policy node's exit, 0.25 s without them); the process ends anyway.
@@ -258,6 +264,15 @@ def run_node(node_factory: Callable[[list[str]], Node], argv: Sequence[str] | No
         rclpy.try_shutdown()  # also uninstalls rclpy's signal handlers
         sigint.restore()
     return EXIT_OK
+
+
+def _register_stack_dump() -> None:
+    """``kill -USR1 <pid>`` (STACK_DUMP_SIGNAL): print every thread's Python stack to stderr, go on running.
+    faulthandler writes from the C signal handler, so this works also when a thread holds the GIL."""
+    try:
+        faulthandler.register(STACK_DUMP_SIGNAL, all_threads=True)
+    except (ValueError, OSError):  # a stderr without a file descriptor (an embedding host): no dumps then
+        pass
 
 
 class _FirstSigintOnly:
