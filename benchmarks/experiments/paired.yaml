@@ -37,6 +37,11 @@ variants:
   # Skill-Critic from the same warm-up checkpoint with the LL held closer to the action prior (delta_a 40
   # instead of the reference 80; the LL sat 67-94 nats from the prior). One fork of the clipped pair's warm-up.
   #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --seeds 4 --variants skill_critic_dz10_clip_da40 --stage1-skills benchmarks/results/stage1-medium-4bcfd96f/skills.pt
+  # delta_z = 3 (between the reference's 1 and the diagnostic 10), targets clipped: is 10 needed?
+  - {name: skill_critic_dz3_clip, task: diagonal_maze, algo: skill_critic,
+     set: {warmup_checkpoint: true, delta_z: 3.0, max_step_reward: 1.0}}
+  - {name: spirl_dz3_clip, task: diagonal_maze, algo: spirl, fork_from: skill_critic_dz3_clip,
+     set: {delta_z: 3.0, max_step_reward: 1.0}}
   - {name: skill_critic_dz10_clip_da40, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_dz10_clip,
      set: {delta_z: 10.0, max_step_reward: 1.0, delta_a: 40.0}}
   # The paper's LL ablations of Fig. 7 (Diagonal Maze, after the HL warm-up) at the budget where Skill-Critic
@@ -45,6 +50,8 @@ variants:
   # above). Same diagnostic HL settings as their source, so these compare LL settings, not the reference's HL.
   # (The Q^a-target ablation, Fig. 6, is the paper's on Curvy Tunnel: ablations.yaml.)
   #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --seeds 0 1 2 --variants skill_critic_dz10_clip_uniform skill_critic_dz10_clip_lsa_m1 skill_critic_dz10_clip_lsa_m5 skill_critic_dz10_clip_da40 --stage1-skills benchmarks/results/stage1-medium-4bcfd96f/skills.pt
+  - {name: skill_critic_dz10_clip_qa_indep, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_dz10_clip,
+     set: {delta_z: 10.0, max_step_reward: 1.0, qa_target: independent}}
   - {name: skill_critic_dz10_clip_uniform, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_dz10_clip,
      set: {delta_z: 10.0, max_step_reward: 1.0, ll_prior: uniform}}
   - {name: skill_critic_dz10_clip_lsa_m1, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_dz10_clip,
