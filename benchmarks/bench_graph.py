@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import math
 import os
 import signal
@@ -253,12 +254,13 @@ POLICY_NODES = ("skill_selector", "ll_policy")
 def start_graph(plan, trivial_policies: bool = False) -> ProcessGroup:
     group = ProcessGroup(out=None)
     for n in plan.nodes:
-        argv = n.argv(plan.files, plan.namespace)
+        spec = plan.proc_spec(n)
         if trivial_policies and n.name in POLICY_NODES:
+            argv = spec.argv
             if argv[1] != "-m":
                 raise RuntimeError(f"expected '{n.name}' to start as 'python -m <module>', got {argv[:3]}")
-            argv = [argv[0], "-c", TRIVIAL_POLICY, *argv[2:]]
-        group.start(ProcSpec(n.name, argv, log_path=plan.log_dir / f"{n.name}.log"))
+            spec = dataclasses.replace(spec, argv=[argv[0], "-c", TRIVIAL_POLICY, *argv[2:]])  # the same node
+        group.start(spec)
     return group
 
 

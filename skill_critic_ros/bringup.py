@@ -138,6 +138,12 @@ class Plan:
     def node(self, name: str) -> NodePlan:
         return next(n for n in self.nodes if n.name == name)
 
+    def proc_spec(self, n: NodePlan, env: dict[str, str] | None = None) -> ProcSpec:
+        """How procman starts node ``n``: its command line, its log file, and the stack-dump signal that
+        every node answers (sent before a SIGKILL after the stop deadline)."""
+        return ProcSpec(n.name, n.argv(self.files, self.namespace), env=env,
+                        log_path=self.log_dir / f"{n.name}.log", dump_signal=STACK_DUMP_SIGNAL)
+
 
 def make_plan(args: argparse.Namespace) -> Plan:
     """Nodes, their parameters and files for ``args`` (raises ParamError on bad overrides)."""
@@ -343,8 +349,7 @@ def run_graph(plan: Plan, args: argparse.Namespace, out=None,
         print(f"{PROG}: {plan.mode} {args.task} {args.algo}: starting {', '.join(n.name for n in plan.nodes)}; "
               f"logs in {plan.log_dir}", file=out, flush=True)
         for n in plan.nodes:
-            group.start(ProcSpec(n.name, n.argv(plan.files, plan.namespace), env=env,
-                                 log_path=plan.log_dir / f"{n.name}.log", dump_signal=STACK_DUMP_SIGNAL))
+            group.start(plan.proc_spec(n, env=env))
         if on_started is not None:
             on_started(group)
         while True:

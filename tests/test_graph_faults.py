@@ -32,7 +32,7 @@ from msgs_py import weights as weights_msg
 from sim_bridge import make_env
 from skill_critic_ros import bringup, config
 from skill_critic_ros.core.io import safe_torch_load
-from skill_critic_ros.procman import STACK_DUMP_SIGNAL, ProcessGroup, ProcSpec
+from skill_critic_ros.procman import ProcessGroup
 
 TASK = "diagonal_maze"
 TINY = ("learning_starts:=50", "hl_warmup_steps:=150", "batch_size_hl:=16", "batch_size_ll:=16",
@@ -82,9 +82,7 @@ class Graph:
         """Start the named nodes (default: every node)."""
         for n in self.plan.nodes:
             if not names or n.name in names:
-                self.group.start(ProcSpec(n.name, n.argv(self.plan.files, self.plan.namespace),
-                                          log_path=self.plan.log_dir / f"{n.name}.log",
-                                          dump_signal=STACK_DUMP_SIGNAL))
+                self.group.start(self.plan.proc_spec(n))
 
     def exit_report(self, name: str, rc: int) -> str:
         """A node's exit code with the tail of its output (the message of a failed check)."""
