@@ -42,6 +42,16 @@ variants:
      set: {warmup_checkpoint: true, delta_z: 3.0, max_step_reward: 1.0}}
   - {name: spirl_dz3_clip, task: diagonal_maze, algo: spirl, fork_from: skill_critic_dz3_clip,
      set: {delta_z: 3.0, max_step_reward: 1.0}}
+  # delta_z = 1 (the reference's) with the targets clipped: the other half of the two diagnostic settings.
+  # On seeds 0 and 1 of the unclipped pair the mean Q^z stays near 110-120 (bound 1,000); on seeds 2 and 3
+  # it diverges (2,000 and 45,000), so there the clip alone is tested against delta_z = 1.
+  #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --seeds 2 3 4 --variants skill_critic_dz1_clip spirl_dz1_clip --stage1-skills benchmarks/results/stage1-medium-4bcfd96f/skills.pt
+  # Result (BENCHMARKS.md, "Results: delta_z = 1 with clipped targets"): no divergence, but at 1M Skill-Critic is
+  # below SPiRL on seeds 2-4; continued with --set total_steps=1500000 in a copy of the runs.
+  - {name: skill_critic_dz1_clip, task: diagonal_maze, algo: skill_critic,
+     set: {warmup_checkpoint: true, delta_z: 1.0, max_step_reward: 1.0}}
+  - {name: spirl_dz1_clip, task: diagonal_maze, algo: spirl, fork_from: skill_critic_dz1_clip,
+     set: {delta_z: 1.0, max_step_reward: 1.0}}
   - {name: skill_critic_dz10_clip_da40, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_dz10_clip,
      set: {delta_z: 10.0, max_step_reward: 1.0, delta_a: 40.0}}
   # The paper's LL ablations of Fig. 7 (Diagonal Maze, after the HL warm-up) at the budget where Skill-Critic
