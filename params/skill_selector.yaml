@@ -1,6 +1,6 @@
 # skill_selector: the high-level policy pi_z of the node graph (docs/TOPICS.md). Schema, descriptions and
 # ranges: skill_critic_ros/nodes/policy_common.py (COMMON_SCHEMA); `skill_selector --help` lists them.
-# algo, seed and skill_checkpoint must be the trainer's (the same defaults as params/trainer.yaml).
+# algo, seed, skill_checkpoint and hl_policy_obs must be the trainer's (the same defaults as params/trainer.yaml).
 skill_selector:
   ros__parameters:
     algo: skill_critic
@@ -12,3 +12,4 @@ skill_selector:
     mode: lockstep                 # lockstep (exact, waits for weights) | free_run (acts with what it holds)
     wait_for_subscribers: 2        # on 'skill': ll_policy and the trainer
     metrics_period: 1.0
+    hl_policy_obs: all             # what pi_z reads: all | prior (the skill prior's own inputs)

@@ -55,6 +55,10 @@ trainer:
     qa_target: skill_critic           # independent = eq. Qatau for every step (ablation)
     ll_prior: action_prior            # uniform = SAC entropy instead of the KL to the action prior
     arrival_regulariser: hl           # eq. Qat as printed (alpha_z KL_z); ll = reference code (alpha_a KL_a)
+    hl_policy_obs: all                # pi_z reads every observation (the prior widened, zero weights on the rest);
+                                      # prior = only the skill prior's agent-centric inputs, as the reference code
+    hl_critic_obs: all                # what Q^z reads: all | agent_centric | labels, e.g. pos_x,pos_y,vel_x,vel_y
+                                      # (the reference code's HL critic reads the state, not the image)
     max_step_reward: 0.0              # > 0: clip Bellman targets at the largest achievable return (a diagnostic,
                                       # not in the paper; the mazes pay at most 1 per step)
     target_entropy_per_dim: -1.0      # SAC's -|A| (sac, bc_sac, reskill residual, ll_prior=uniform)

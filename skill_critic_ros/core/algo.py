@@ -42,6 +42,7 @@ from skill_critic_ros.core.targets import ARRIVAL_REGULARISERS, QA_TARGET_MODES,
 from skill_critic_ros.core.transitions import HLTransition, LLTransition, TransitionAssembler
 
 ALGOS = ("skill_critic", "spirl", "reskill", "sac", "bc_sac")
+HL_POLICY_OBS = ("all", "prior")
 HIERARCHICAL = ("skill_critic", "spirl", "reskill")
 LEARNER_FORMAT = "skill_critic_ros.learner/1"
 NODE = "trainer"
@@ -88,6 +89,8 @@ TRAINER_SCHEMA: tuple[Param, ...] = (
     Param("qa_target", str, "Q^a target: eq. Qat at skill ends (skill_critic) or eq. Qatau everywhere", choices=QA_TARGET_MODES),
     Param("ll_prior", str, "LL regulariser: KL to the action prior, or entropy (uniform prior)", choices=LL_PRIORS),
     Param("arrival_regulariser", str, "eq. Qat regulariser: alpha_z*KL_z (hl, paper) or alpha_a*KL_a (ll, reference code)", choices=ARRIVAL_REGULARISERS),
+    Param("hl_policy_obs", str, "what the HL policy reads: all observations (the skill prior widened with zero weights on the rest) or only the skill prior's own inputs (prior: the reference code, agent-centric)", choices=HL_POLICY_OBS),
+    Param("hl_critic_obs", str, "what Q^z reads: 'all', 'agent_centric' or comma-separated observation labels (the reference code: pos_x,pos_y,vel_x,vel_y)"),
     Param("max_step_reward", float, "largest reward of one env step; > 0 clips every Bellman target at the largest return it allows (a diagnostic against critic overestimation, not in the paper); 0 = off", 0.0, 1e9),
     Param("target_entropy_per_dim", float, "SAC target entropy per action dim (sac, bc_sac, reskill, ll_prior=uniform)", -100.0, 100.0),
     Param("reskill_residual_weight", float, "ReSkill: a = clip(decoder + w * residual)", 0.0, 2.0),
@@ -111,7 +114,8 @@ TRAINER_SCHEMA: tuple[Param, ...] = (
 
 # Parameters added after checkpoints were first written, with the value that reproduces how those older
 # runs behaved: a saved config without them means that value (AlgoConfig.saved_config).
-ADDED_PARAMS: dict[str, Any] = {"ll_policy_delay_steps": 0, "warmup_checkpoint": False, "max_step_reward": 0.0}
+ADDED_PARAMS: dict[str, Any] = {"ll_policy_delay_steps": 0, "warmup_checkpoint": False, "max_step_reward": 0.0,
+                                "hl_policy_obs": "all", "hl_critic_obs": "all"}
 
 
 @dataclass
@@ -154,6 +158,8 @@ class AlgoConfig:
     qa_target: str
     ll_prior: str
     arrival_regulariser: str
+    hl_policy_obs: str
+    hl_critic_obs: str
     max_step_reward: float
     target_entropy_per_dim: float
     reskill_residual_weight: float
@@ -180,6 +186,7 @@ class AlgoConfig:
             setattr(self, name, [int(w) for w in widths])
         if self.algo not in ALGOS:
             raise ValueError(f"parameter '{NODE}.algo' = {self.algo!r}: allowed one of {ALGOS}")
+        self.hl_critic_obs = ",".join(parse_obs_selection(self.hl_critic_obs, f"{NODE}.hl_critic_obs"))
 
     @property
     def hierarchical(self) -> bool:
@@ -226,6 +233,36 @@ class AlgoConfig:
     def resolve(cls, files: Sequence[str] = (), overrides: Mapping[str, Any] | None = None) -> "AlgoConfig":
         """params/trainer.yaml -> each file (e.g. a task overlay) -> overrides, validated."""
         return cls.from_params(resolve(NODE, TRAINER_SCHEMA, files, dict(overrides or {})))
+
+
+def parse_obs_selection(value: str, param: str) -> list[str]:
+    """The words of an observation selection: ['all'], ['agent_centric'] or a list of labels (spaces
+    around commas ignored). The labels are checked against the env in ``obs_selection_idx``."""
+    words = [w.strip() for w in str(value).split(",")]
+    if not all(words):
+        raise ValueError(f"parameter '{param}' = {value!r}: expected 'all', 'agent_centric' or "
+                         f"comma-separated observation labels (no empty entries)")
+    if len(set(words)) != len(words):
+        raise ValueError(f"parameter '{param}' = {value!r}: a label appears twice")
+    if len(words) > 1 and ({"all", "agent_centric"} & set(words)):
+        raise ValueError(f"parameter '{param}' = {value!r}: 'all' and 'agent_centric' stand alone")
+    return words
+
+
+def obs_selection_idx(value: str, spec, param: str) -> list[int]:
+    """Observation indices (in the observation's order) selected by ``value`` (``parse_obs_selection``)."""
+    words = parse_obs_selection(value, param)
+    if words == ["all"]:
+        return list(range(len(spec.obs_labels)))
+    if words == ["agent_centric"]:
+        if not spec.agent_centric:
+            raise ValueError(f"parameter '{param}' = 'agent_centric': env '{spec.name}' declares no agent-centric features")
+        words = list(spec.agent_centric)
+    unknown = [w for w in words if w not in spec.obs_labels]
+    if unknown:
+        raise ValueError(f"parameter '{param}' = {value!r}: unknown labels {unknown}; env '{spec.name}' has "
+                         f"{', '.join(spec.obs_labels)}")
+    return sorted(spec.obs_labels.index(w) for w in words)
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -289,7 +326,8 @@ class Agent:
     def build(cls, cfg: AlgoConfig, spec, skill_model=None, seed: int | None = None) -> "Agent":
         """Initial policies of ``cfg.algo`` for env ``spec``: from the Stage 1 ``skill_model`` if hierarchical.
 
-        HL policy = the skill prior widened to every observation; skill_critic LL policy = the decoder
+        HL policy = the skill prior widened to every observation (``hl_policy_obs`` = all) or the prior's
+        own inputs (prior); skill_critic LL policy = the decoder
         widened likewise with std exp(log_sigma_a); spirl/reskill use a frozen copy of the decoder.
         """
         check_action_box(spec)
@@ -312,7 +350,8 @@ class Agent:
                 f"skill model (obs {sk.obs_dim}, act {sk.act_dim}) does not fit env '{spec.name}' "
                 f"(obs {spec.obs_dim}, act {spec.act_dim})"
             )
-        hl = SkillPolicy.from_prior(skill_model.prior, sk.nz, sk.z_bound, all_obs)
+        hl_obs = all_obs if cfg.hl_policy_obs == "all" else skill_model.prior.feature_idx.tolist()
+        hl = SkillPolicy.from_prior(skill_model.prior, sk.nz, sk.z_bound, hl_obs)
         kw: dict[str, Any] = {}
         if cfg.algo == "skill_critic":
             kw["ll"] = LLPolicy.from_decoder(skill_model.decoder, sk.H, cfg.log_sigma_a, all_obs)
@@ -515,7 +554,8 @@ class Learner:
         if self.agent.hl is not None:
             self.hl = HighLevel(
                 self.agent.hl, skill_model.prior, lo, hi, self.gen, gamma_z=cfg.gamma_z, delta_z=cfg.delta_z,
-                critic_hidden=cfg.critic_hidden, alpha_init=cfg.alpha_z_init, target_max=bound_z, **sac_kw,
+                critic_hidden=cfg.critic_hidden, alpha_init=cfg.alpha_z_init, target_max=bound_z,
+                critic_obs_idx=obs_selection_idx(cfg.hl_critic_obs, spec, f"{NODE}.hl_critic_obs"), **sac_kw,
             )
         if cfg.algo == "skill_critic":
             uniform = cfg.ll_prior == "uniform"

@@ -44,6 +44,8 @@ class TwinQ(nn.Module):
         extra_dim: width of the extra inputs (z, one_hot(k), action ...), concatenated after obs.
         hidden: hidden layer widths.
         n_q: number of Q-networks (2 for clipped double-Q).
+        feature_idx: indices of the observation the networks read (order kept); None = all of it.
+            The forward pass always takes the full observation.
     """
 
     def __init__(
@@ -53,15 +55,25 @@ class TwinQ(nn.Module):
         extra_dim: int,
         hidden: Sequence[int] = (256, 256),
         n_q: int = 2,
+        feature_idx: Sequence[int] | None = None,
     ) -> None:
         super().__init__()
         low = torch.as_tensor(np.asarray(obs_low, np.float32))
         high = torch.as_tensor(np.asarray(obs_high, np.float32))
+        self.obs_dim = int(low.numel())
+        idx = None if feature_idx is None else [int(i) for i in feature_idx]
+        if idx == list(range(self.obs_dim)):
+            idx = None  # all of it: no selection (the state dict of a full-observation critic is unchanged)
+        if idx is not None and (not idx or len(set(idx)) != len(idx) or any(i < 0 or i >= self.obs_dim for i in idx)):
+            raise ValueError(f"TwinQ feature_idx {idx} must be distinct indices in [0, {self.obs_dim})")
+        # a buffer (saved with the weights) when it selects, a plain None attribute when it does not
+        self.register_buffer("_feature_idx", None if idx is None else torch.tensor(idx, dtype=torch.long))
+        if idx is not None:
+            low, high = low[self._feature_idx], high[self._feature_idx]
         half = (high - low) / 2
         self.register_buffer("_centre", (high + low) / 2)
         self.register_buffer("_half_range", torch.where(half > 0, half, torch.ones_like(half)))
-        self.obs_dim = int(low.numel())
-        self.in_dim = self.obs_dim + int(extra_dim)
+        self.in_dim = int(low.numel()) + int(extra_dim)
         widths = [self.in_dim, *[int(h) for h in hidden], 1]
         self.nets = nn.ModuleList(
             nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:])) for _ in range(n_q)
@@ -72,7 +84,11 @@ class TwinQ(nn.Module):
         return len(self.nets)
 
     def inputs(self, obs: torch.Tensor, *extras: torch.Tensor) -> torch.Tensor:
-        """[normalised obs, *extras] (B, in_dim), computed once for all n networks."""
+        """[normalised obs[feature_idx], *extras] (B, in_dim), computed once for all n networks."""
+        if obs.shape[-1] != self.obs_dim:
+            raise ValueError(f"TwinQ expects a {self.obs_dim}-d observation, got {obs.shape[-1]}")
+        if self._feature_idx is not None:
+            obs = obs.index_select(-1, self._feature_idx)
         x = torch.cat([(obs - self._centre) / self._half_range, *extras], dim=-1)
         if x.shape[-1] != self.in_dim:
             raise ValueError(f"TwinQ expects {self.in_dim} input features, got {x.shape[-1]}")

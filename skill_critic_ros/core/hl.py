@@ -4,6 +4,8 @@ The HL policy is a diagonal Gaussian over pre-squash skills u, z = squash_z(u). 
 the Stage 1 skill prior p(u|s), widened (``FeatureMLP.widened``) to read the full observation -- the
 prior reads agent-centric features only, the task policy may use the position too -- with zero weights
 on the new inputs, so pi_z = p exactly and KL_z = 0 at the start. The prior itself is a frozen copy.
+What the policy and Q^z read is selectable (``hl_policy_obs``, ``hl_critic_obs``): the reference code's
+policy reads only the prior's agent-centric input, its Q^z only the state (position and velocity).
 
 HL transitions are (s_t, z_t, r~_H, s_t+len, terminated) (transitions.py); one update is:
     target  (eq. spirl_bellman)  y = r~_H + gamma_z (1 - d) [min Q^z_bar(s', z') - alpha_z KL_z(s')]
@@ -75,6 +77,7 @@ class HighLevel(SoftActorCritic):
         obs_low, obs_high: observation bounds (critic input normalisation).
         generator: torch.Generator for the update's samples (shared with the other levels).
         gamma_z, delta_z: HL discount and KL target; tau, lr_*, alpha_init: as in SoftActorCritic.
+        critic_obs_idx: the observation indices Q^z reads (None = all; ``hl_critic_obs``).
     """
 
     def __init__(
@@ -88,9 +91,11 @@ class HighLevel(SoftActorCritic):
         gamma_z: float,
         delta_z: float,
         critic_hidden=(256, 256),
+        critic_obs_idx=None,
         **sac_kw,
     ) -> None:
-        super().__init__(policy, TwinQ(obs_low, obs_high, policy.nz, critic_hidden), generator, **sac_kw)
+        critic = TwinQ(obs_low, obs_high, policy.nz, critic_hidden, feature_idx=critic_obs_idx)
+        super().__init__(policy, critic, generator, **sac_kw)
         self.prior = use_inplace_activations(copy.deepcopy(prior).requires_grad_(False))
         self.frozen["prior"] = self.prior
         self.gamma_z, self.delta_z = float(gamma_z), float(delta_z)
