@@ -68,11 +68,13 @@ variants:
      set: {delta_z: 10.0, max_step_reward: 1.0, log_sigma_a: -1.0}}
   - {name: skill_critic_dz10_clip_lsa_m5, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_dz10_clip,
      set: {delta_z: 10.0, max_step_reward: 1.0, log_sigma_a: -5.0}}
-  # What the HL reads, as in the reference code (BENCHMARKS.md, "Results: the HL's inputs"): there pi_z reads only
+  # What the HL reads, as in the reference code (BENCHMARKS.md, "Results: what the HL reads"): there pi_z reads only
   # the skill prior's agent-centric input (the image) and Q^z only the state (position and velocity); here by
   # default both read every observation. The reference's other HL settings (delta_z = 1, no target clip).
   #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --seeds 2 3 --variants skill_critic_refobs skill_critic_refcritic --stage1-skills benchmarks/results/stage1-medium-4bcfd96f/skills.pt
   # refobs: both as the reference; refcritic: only Q^z as the reference (pi_z reads everything).
+  # Result (seeds 2 and 3): the warm-up divergence mostly goes (seed 3: mean Q^z 24,562 -> 73 at 400k, most of it
+  # through the critic's inputs), but neither warm-up finds the route: 0 against 0 at 1M on both seeds.
   - {name: skill_critic_refobs, task: diagonal_maze, algo: skill_critic,
      set: {warmup_checkpoint: true, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
   - {name: spirl_refobs, task: diagonal_maze, algo: spirl, fork_from: skill_critic_refobs,
