@@ -43,6 +43,15 @@ def test_train_plan_nodes_and_mode_parameters():
     assert argv[8:] == ["-p", "algo:=spirl", "-p", "task:=curvy_tunnel"]
 
 
+def test_hl_policy_obs_reaches_the_trainer_and_both_policy_nodes():
+    """A plain -p name goes to every node that declares it: the HL policy's inputs must agree graph-wide."""
+    plan = plan_of("train", "-p", "hl_policy_obs:=prior", "-p", "hl_critic_obs:=pos_x,pos_y")
+    for name in ("trainer", "skill_selector", "ll_policy"):
+        assert plan.node(name).params["hl_policy_obs"] == "prior", name
+    assert plan.node("trainer").params["hl_critic_obs"] == "pos_x,pos_y"  # the critic lives in the trainer only
+    assert "hl_critic_obs" not in plan.node("skill_selector").params
+
+
 def test_flat_algorithms_run_without_the_skill_selector_and_gym_tasks_on_gym_bridge():
     assert [n.name for n in plan_of("train", "--algo", "sac").nodes] == ["sim_bridge", "ll_policy", "trainer"]
     plan = plan_of("train", "--task", "gym:Pendulum-v1")

@@ -71,7 +71,8 @@ variants:
   # What the HL reads, as in the reference code (BENCHMARKS.md, "Results: what the HL reads"): there pi_z reads only
   # the skill prior's agent-centric input (the image) and Q^z only the state (position and velocity); here by
   # default both read every observation. The reference's other HL settings (delta_z = 1, no target clip).
-  #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --seeds 2 3 --variants skill_critic_refobs skill_critic_refcritic --stage1-skills benchmarks/results/stage1-medium-4bcfd96f/skills.pt
+  #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --seeds 2 3 --variants skill_critic_refobs spirl_refobs --stage1-skills benchmarks/results/stage1-medium-4bcfd96f/skills.pt
+  # (the warm-up diagnostic: --variants skill_critic skill_critic_refobs skill_critic_refcritic --set total_steps=400000)
   # refobs: both as the reference; refcritic: only Q^z as the reference (pi_z reads everything).
   # Result (seeds 2 and 3): the warm-up divergence mostly goes (seed 3: mean Q^z 24,562 -> 73 at 400k, most of it
   # through the critic's inputs), but neither warm-up finds the route: 0 against 0 at 1M on both seeds.
