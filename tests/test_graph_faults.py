@@ -314,10 +314,12 @@ def test_a_reset_inside_a_skill_restarts_the_skill_with_the_episode(tmp_path, sk
 def test_a_restarted_policy_node_gets_the_newest_weights_at_once(tmp_path, skills, peer):
     """ll_policy is killed right after a weight sync and restarted: it acts again before the trainer has
     published anything newer, so the weights it acts with came from the latched topic (it acts only with
-    weights from the topic). Sync points at 150 (the warm-up's end), 600 and 1200: killed after the one at
-    600, the next is 600 env steps away, which a graph without its LL policy (a 0.3 s action timeout per
-    tick) needs minutes for, so however slowly the node restarts, newer weights cannot come first."""
-    g = Graph(tmp_path, skills, "total_steps:=1500", "policy_sync_interval:=600", "sim_bridge.action_timeout:=0.3")
+    weights from the topic). Sync points at 150 (the warm-up's end), 1500 and 3000: killed after the one at
+    1500, the next is 1500 env steps away, which a graph without its LL policy (a 0.3 s action timeout per
+    tick) needs minutes for, so however slowly the node restarts, newer weights cannot come first. The gap
+    also covers the steps the graph still runs at full speed between the sync and the kill (the weights
+    message and the kill take a moment under load: once ~585 steps, when the gap was 600)."""
+    g = Graph(tmp_path, skills, "total_steps:=3000", "policy_sync_interval:=1500", "sim_bridge.action_timeout:=0.3")
     got: list[tuple[float, weights_msg.Weights]] = []
     peer.node.create_subscription(UInt8MultiArray, topics.policy_weights("ll"),
                                   lambda m: got.append((time.monotonic(), weights_msg.decode(m, "ll"))),
