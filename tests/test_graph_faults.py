@@ -428,16 +428,25 @@ def test_trainer_restart_non_gated_resumes_while_the_policies_keep_acting(tmp_pa
 
 def test_trainer_restart_gated_holds_the_sim_then_resumes(tmp_path, skills, peer):
     """With the gate, the simulation holds at the dead trainer's last permit (no ticks, no timeouts, the
-    policies idle) until the restarted trainer, told by ``step_request`` where it stands, grants more."""
-    total = 1500
-    g = Graph(tmp_path, skills, f"total_steps:={total}", "checkpoint_interval:=300", "resume:=true")
+    policies idle) until the restarted trainer, told by ``step_request`` where it stands, grants more.
+
+    sim_bridge's action timeout is 3 s here, and the hold is watched for longer than that, so a gate that
+    let the watchdog step a held simulation would show; a CPU stall of a second or two on a loaded
+    2-core CI machine (a fresh-clone run once saw one, right after the restart) is not a timeout."""
+    total, timeout = 1500, 3.0
+    g = Graph(tmp_path, skills, f"total_steps:={total}", "checkpoint_interval:=300", "resume:=true",
+              f"sim_bridge.action_timeout:={timeout}")
     peer.listen("action")
     g.start()
+    n_held = math.ceil((timeout + 0.5) / 0.2) + 1  # metrics_period 0.2 s (TINY)
 
     def held(o) -> bool:
-        """sim_bridge reported the same tick in its last 5 metrics messages (1 s) since the kill."""
+        """sim_bridge reported the same tick in its metrics messages of the last timeout + 0.5 s since the kill."""
         sims = [m for m in peer.metrics[o["n_metrics"]:] if "sim/tick" in m]
-        return len(sims) >= 5 and len({m["sim/tick"] for m in sims[-5:]}) == 1
+        if len(sims) < n_held or len({m["sim/tick"] for m in sims[-n_held:]}) != 1:
+            return False
+        o["held_tick"], o["timeouts_held"] = sims[-1]["sim/tick"], sims[-1]["sim/action_timeouts"]
+        return True
 
     try:
         out = _kill_and_restart_trainer(g, peer, held, 20)
@@ -449,4 +458,5 @@ def test_trainer_restart_gated_holds_the_sim_then_resumes(tmp_path, skills, peer
     _check_restarted_run(g, out, total, gated=True)
     # no action timeout from the kill on (start-up may cost a few: README, known limitations)
     timeouts = [ln for ln in g.group.output("sim_bridge").splitlines() if "no action within" in ln]
-    assert g.final("sim_bridge")["sim/action_timeouts"] == out["timeouts_at_kill"], (out, timeouts)
+    assert out["timeouts_held"] == out["timeouts_at_kill"], (out, timeouts)
+    assert g.final("sim_bridge")["sim/action_timeouts"] == out["timeouts_held"], (out, timeouts)
