@@ -1,7 +1,7 @@
 # ll_policy: the low-level policy pi_a of the node graph (docs/TOPICS.md). Schema, descriptions and
 # ranges: skill_critic_ros/nodes/ll_policy.py (SCHEMA); `ll_policy --help` lists them.
-# algo, seed, skill_checkpoint, hl_policy_obs, log_sigma_a, actor_hidden and reskill_residual_weight must
-# be the trainer's (the same defaults as params/trainer.yaml).
+# algo, seed, skill_checkpoint, hl_policy_obs, ll_policy_obs, log_sigma_a, actor_hidden and
+# reskill_residual_weight must be the trainer's (the same defaults as params/trainer.yaml).
 ll_policy:
   ros__parameters:
     algo: skill_critic
@@ -14,6 +14,7 @@ ll_policy:
     wait_for_subscribers: 2        # on 'action': sim_bridge and the trainer
     metrics_period: 1.0
     hl_policy_obs: all             # what pi_z reads: all | prior (the skill prior's own inputs)
+    ll_policy_obs: all             # what pi_a reads: all | decoder (the decoder's own inputs)
     log_sigma_a: -3.0
     actor_hidden: [256, 256]
     reskill_residual_weight: 0.2

@@ -59,6 +59,10 @@ trainer:
                                       # prior = only the skill prior's agent-centric inputs, as the reference code
     hl_critic_obs: all                # what Q^z reads: all | agent_centric | labels, e.g. pos_x,pos_y,vel_x,vel_y
                                       # (the reference code's HL critic reads the state, not the image)
+    ll_policy_obs: all                # skill_critic's pi_a reads every observation (the decoder widened, zero weights
+                                      # on the rest); decoder = only the decoder's own inputs, as the reference code
+    ll_critic_obs: all                # what Q^a reads besides z, k, a: all | agent_centric | labels (the reference
+                                      # code's LL critic reads the state, pos_x,pos_y,vel_x,vel_y, not the image)
     max_step_reward: 0.0              # > 0: clip Bellman targets at the largest achievable return (a diagnostic,
                                       # not in the paper; the mazes pay at most 1 per step)
     target_entropy_per_dim: -1.0      # SAC's -|A| (sac, bc_sac, reskill residual, ll_prior=uniform)

@@ -52,6 +52,15 @@ def test_hl_policy_obs_reaches_the_trainer_and_both_policy_nodes():
     assert "hl_critic_obs" not in plan.node("skill_selector").params
 
 
+def test_ll_policy_obs_reaches_the_trainer_and_both_policy_nodes():
+    """The same for the LL policy's inputs (the policy nodes build both policies of the Agent)."""
+    plan = plan_of("train", "-p", "ll_policy_obs:=decoder", "-p", "ll_critic_obs:=pos_x,pos_y,vel_x,vel_y")
+    for name in ("trainer", "skill_selector", "ll_policy"):
+        assert plan.node(name).params["ll_policy_obs"] == "decoder", name
+    assert plan.node("trainer").params["ll_critic_obs"] == "pos_x,pos_y,vel_x,vel_y"  # Q^a: the trainer only
+    assert "ll_critic_obs" not in plan.node("ll_policy").params
+
+
 def test_flat_algorithms_run_without_the_skill_selector_and_gym_tasks_on_gym_bridge():
     assert [n.name for n in plan_of("train", "--algo", "sac").nodes] == ["sim_bridge", "ll_policy", "trainer"]
     plan = plan_of("train", "--task", "gym:Pendulum-v1")

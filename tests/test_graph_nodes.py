@@ -200,7 +200,7 @@ def test_policy_yaml_defaults_agree_with_the_trainer():
     for node, schema in (("skill_selector", skill_selector.SCHEMA), ("ll_policy", ll_policy.SCHEMA)):
         mine = config.defaults(node, schema)
         shared = {"algo", "seed", "skill_checkpoint", "log_sigma_a", "actor_hidden", "reskill_residual_weight",
-                  "hl_policy_obs"}
+                  "hl_policy_obs", "ll_policy_obs"}
         for k in shared & set(mine):
             assert mine[k] == trainer[k], (node, k)
 
@@ -277,6 +277,11 @@ def test_policy_nodes_load_trainer_and_stage1_checkpoints_for_inference(maze, tm
     # ... and a node with hl_policy_obs = prior builds the trainer's narrower HL policy (the prior's inputs)
     narrow = build_agent("skill_selector", {**params, "checkpoint": "", "hl_policy_obs": "prior"}, spec, None)
     assert narrow.hl.net.feature_idx.tolist() == sm.prior.feature_idx.tolist() != list(range(spec.obs_dim))
+    # the same for the LL policy's inputs (ll_policy_obs = decoder: the decoder's own inputs)
+    with pytest.raises(config.ParamError, match=r"'ll_policy.ll_policy_obs' = 'decoder': .*trained with ll_policy_obs 'all'"):
+        load_checkpoint_param("ll_policy", {**params, "ll_policy_obs": "decoder"})
+    narrow = build_agent("ll_policy", {**params, "checkpoint": "", "ll_policy_obs": "decoder"}, spec, None)
+    assert narrow.ll.net.feature_idx.tolist() == sm.decoder.feature_idx.tolist() != list(range(spec.obs_dim))
 
 
 def test_skill_selector_skills_only_at_boundaries_with_versioned_weights(maze, peer, tmp_path):
@@ -490,9 +495,11 @@ def test_sigint_while_waiting_for_the_simulation_exits_zero(tmp_path):
     (SELECTOR, "algo:=sac", "skill_selector.algo' = 'sac': a flat algorithm has no high level"),
     (SELECTOR, "hl_policy_obs:=position", "skill_selector.hl_policy_obs' = 'position': allowed one of 'all', 'prior'"),
     (LL_POLICY, "actor_hidden:=[]", "ll_policy.actor_hidden' = []"),
+    (LL_POLICY, "ll_policy_obs:=prior", "ll_policy.ll_policy_obs' = 'prior': allowed one of 'all', 'decoder'"),
     (LL_POLICY, "checkpoint:=/no/such/file.pt", "ll_policy.checkpoint' = '/no/such/file.pt'"),
     (TRAINER, "batch_size_ll:=0", "trainer.batch_size_ll' = 0: allowed int in [1, 65536]"),
     (TRAINER, "hl_critic_obs:=pos_x,,vel_x", "trainer.hl_critic_obs' = 'pos_x,,vel_x': expected 'all', 'agent_centric'"),
+    (TRAINER, "ll_critic_obs:=all,pos_x", "trainer.ll_critic_obs' = 'all,pos_x': 'all' and 'agent_centric' stand alone"),
     (TRAINER, "skill_checkpoint:=/no/such/skills.pt", "trainer.skill_checkpoint' = '/no/such/skills.pt'"),
 ])
 def test_bad_parameter_fails_at_startup_naming_it(tmp_path, module, param, expected):

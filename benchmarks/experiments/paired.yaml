@@ -84,3 +84,11 @@ variants:
      set: {warmup_checkpoint: true, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
   - {name: spirl_refcritic, task: diagonal_maze, algo: spirl, fork_from: skill_critic_refcritic,
      set: {hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
+  # ... and what the LL reads, as in the reference code: its pi_a is the decoder on the decoder's own
+  # (agent-centric) inputs, its Q^a reads the state (position and velocity) with z, k and a; here by default
+  # both read every observation. A fork of skill_critic_refobs's warm-up (the LL does nothing in the warm-up),
+  # so with skill_critic_refobs and spirl_refobs it shows what the LL inputs change after the same warm-up.
+  #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --seeds 2 3 --variants skill_critic_refall --stage1-skills benchmarks/results/stage1-medium-4bcfd96f/skills.pt
+  - {name: skill_critic_refall, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs,
+     set: {hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y", ll_policy_obs: decoder,
+           ll_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}

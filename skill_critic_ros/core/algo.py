@@ -43,6 +43,7 @@ from skill_critic_ros.core.transitions import HLTransition, LLTransition, Transi
 
 ALGOS = ("skill_critic", "spirl", "reskill", "sac", "bc_sac")
 HL_POLICY_OBS = ("all", "prior")
+LL_POLICY_OBS = ("all", "decoder")
 HIERARCHICAL = ("skill_critic", "spirl", "reskill")
 LEARNER_FORMAT = "skill_critic_ros.learner/1"
 NODE = "trainer"
@@ -91,6 +92,8 @@ TRAINER_SCHEMA: tuple[Param, ...] = (
     Param("arrival_regulariser", str, "eq. Qat regulariser: alpha_z*KL_z (hl, paper) or alpha_a*KL_a (ll, reference code)", choices=ARRIVAL_REGULARISERS),
     Param("hl_policy_obs", str, "what the HL policy reads: all observations (the skill prior widened with zero weights on the rest) or only the skill prior's own inputs (prior: the reference code, agent-centric)", choices=HL_POLICY_OBS),
     Param("hl_critic_obs", str, "what Q^z reads: 'all', 'agent_centric' or comma-separated observation labels (the reference code: pos_x,pos_y,vel_x,vel_y)"),
+    Param("ll_policy_obs", str, "what the skill_critic LL policy reads: all observations (the decoder widened with zero weights on the rest) or only the decoder's own inputs (decoder: the reference code, agent-centric)", choices=LL_POLICY_OBS),
+    Param("ll_critic_obs", str, "what the skill_critic Q^a reads besides z, k and a: 'all', 'agent_centric' or comma-separated observation labels (the reference code: pos_x,pos_y,vel_x,vel_y)"),
     Param("max_step_reward", float, "largest reward of one env step; > 0 clips every Bellman target at the largest return it allows (a diagnostic against critic overestimation, not in the paper); 0 = off", 0.0, 1e9),
     Param("target_entropy_per_dim", float, "SAC target entropy per action dim (sac, bc_sac, reskill, ll_prior=uniform)", -100.0, 100.0),
     Param("reskill_residual_weight", float, "ReSkill: a = clip(decoder + w * residual)", 0.0, 2.0),
@@ -115,7 +118,8 @@ TRAINER_SCHEMA: tuple[Param, ...] = (
 # Parameters added after checkpoints were first written, with the value that reproduces how those older
 # runs behaved: a saved config without them means that value (AlgoConfig.saved_config).
 ADDED_PARAMS: dict[str, Any] = {"ll_policy_delay_steps": 0, "warmup_checkpoint": False, "max_step_reward": 0.0,
-                                "hl_policy_obs": "all", "hl_critic_obs": "all"}
+                                "hl_policy_obs": "all", "hl_critic_obs": "all", "ll_policy_obs": "all",
+                                "ll_critic_obs": "all"}
 
 
 @dataclass
@@ -160,6 +164,8 @@ class AlgoConfig:
     arrival_regulariser: str
     hl_policy_obs: str
     hl_critic_obs: str
+    ll_policy_obs: str
+    ll_critic_obs: str
     max_step_reward: float
     target_entropy_per_dim: float
     reskill_residual_weight: float
@@ -186,7 +192,8 @@ class AlgoConfig:
             setattr(self, name, [int(w) for w in widths])
         if self.algo not in ALGOS:
             raise ValueError(f"parameter '{NODE}.algo' = {self.algo!r}: allowed one of {ALGOS}")
-        self.hl_critic_obs = ",".join(parse_obs_selection(self.hl_critic_obs, f"{NODE}.hl_critic_obs"))
+        for name in ("hl_critic_obs", "ll_critic_obs"):  # the normalised spelling is what is saved
+            setattr(self, name, ",".join(parse_obs_selection(getattr(self, name), f"{NODE}.{name}")))
 
     @property
     def hierarchical(self) -> bool:
@@ -327,8 +334,9 @@ class Agent:
         """Initial policies of ``cfg.algo`` for env ``spec``: from the Stage 1 ``skill_model`` if hierarchical.
 
         HL policy = the skill prior widened to every observation (``hl_policy_obs`` = all) or the prior's
-        own inputs (prior); skill_critic LL policy = the decoder
-        widened likewise with std exp(log_sigma_a); spirl/reskill use a frozen copy of the decoder.
+        own inputs (prior); skill_critic LL policy = the decoder widened likewise (``ll_policy_obs`` = all)
+        or on its own inputs (decoder), with std exp(log_sigma_a); spirl/reskill use a frozen copy of the
+        decoder.
         """
         check_action_box(spec)
         seed = cfg.seed if seed is None else seed
@@ -354,7 +362,8 @@ class Agent:
         hl = SkillPolicy.from_prior(skill_model.prior, sk.nz, sk.z_bound, hl_obs)
         kw: dict[str, Any] = {}
         if cfg.algo == "skill_critic":
-            kw["ll"] = LLPolicy.from_decoder(skill_model.decoder, sk.H, cfg.log_sigma_a, all_obs)
+            ll_obs = all_obs if cfg.ll_policy_obs == "all" else None  # None: the decoder's own inputs
+            kw["ll"] = LLPolicy.from_decoder(skill_model.decoder, sk.H, cfg.log_sigma_a, ll_obs)
             kw["warmup_decoder"] = copy.deepcopy(skill_model.decoder).requires_grad_(False)
         else:
             kw["decoder"] = copy.deepcopy(skill_model.decoder).requires_grad_(False)
@@ -563,7 +572,8 @@ class Learner:
                 self.agent.ll, skill_model.decoder, self.H, self.nz, lo, hi, self.gen, gamma=cfg.gamma,
                 delta_a=-target_entropy if uniform else cfg.delta_a, log_sigma_a=cfg.log_sigma_a,
                 qa_target_mode=cfg.qa_target, ll_prior=cfg.ll_prior, arrival_regulariser=cfg.arrival_regulariser,
-                critic_hidden=cfg.critic_hidden, alpha_init=cfg.alpha_a_init, target_max=bound_a, **sac_kw,
+                critic_hidden=cfg.critic_hidden, alpha_init=cfg.alpha_a_init, target_max=bound_a,
+                critic_obs_idx=obs_selection_idx(cfg.ll_critic_obs, spec, f"{NODE}.ll_critic_obs"), **sac_kw,
             )
         elif cfg.algo == "reskill":
             self.ll = ResidualLearner(

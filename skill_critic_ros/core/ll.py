@@ -4,11 +4,14 @@ The LL policy pi_a(a | s, z, k) is a tanh-Gaussian over pre-tanh actions. Initia
 fine-tuning starts exactly at the Stage 1 skills, KL_a = 0):
 
 * mean head = the Stage 1 decoder g(s, z, k), widened to read the full observation with zero weights
-  on the new inputs (``FeatureMLP.widened``): same mean as the decoder at creation;
+  on the new inputs (``FeatureMLP.widened``): same mean as the decoder at creation (``ll_policy_obs``:
+  decoder keeps the decoder's own agent-centric inputs, as the reference code does);
 * log-std head = a linear layer on the decoder's last hidden layer with zero weights and bias
   log_sigma_a: std = sigma_a, the action prior's fixed std.
 
-The action prior N(g(s, z, k), sigma_a) uses a frozen copy of the decoder.
+The action prior N(g(s, z, k), sigma_a) uses a frozen copy of the decoder. Q^a(s, z, k, a) reads every
+observation by default; ``ll_critic_obs`` selects a subset (the reference code's reads the state, position
+and velocity, not the image).
 
 LL transitions are (s, z, k, a, r, s', terminated) with the acted k (transitions.py). One update:
     target  (Alg. 2 lines 3-6)   targets.qa_target: eq. Qat where beta(s') = 1 (k == H-1), else eq. Qatau
@@ -97,6 +100,7 @@ class LowLevel(SoftActorCritic):
         qa_target_mode: 'skill_critic' (eq. Qat at skill ends) or 'independent' (eq. Qatau everywhere).
         ll_prior: 'action_prior' (KL to N(g, sigma_a)) or 'uniform' (SAC entropy).
         arrival_regulariser: 'hl' (alpha_z KL_z(s'), eq. Qat) or 'll' (alpha_a D_a(s'), reference code).
+        critic_obs_idx: the observation indices Q^a reads (None = all; ``ll_critic_obs``).
         tau, lr_*, alpha_init: as in SoftActorCritic.
     """
 
@@ -117,6 +121,7 @@ class LowLevel(SoftActorCritic):
         ll_prior: str,
         arrival_regulariser: str,
         critic_hidden=(256, 256),
+        critic_obs_idx=None,
         **sac_kw,
     ) -> None:
         if qa_target_mode not in QA_TARGET_MODES:
@@ -126,7 +131,7 @@ class LowLevel(SoftActorCritic):
         if arrival_regulariser not in ARRIVAL_REGULARISERS:
             raise ValueError(f"arrival_regulariser must be one of {ARRIVAL_REGULARISERS}, got {arrival_regulariser!r}")
         self.H, self.nz, self.act_dim = int(H), int(nz), policy.act_dim
-        critic = TwinQ(obs_low, obs_high, self.nz + self.H + self.act_dim, critic_hidden)
+        critic = TwinQ(obs_low, obs_high, self.nz + self.H + self.act_dim, critic_hidden, feature_idx=critic_obs_idx)
         super().__init__(policy, critic, generator, **sac_kw)
         self.prior = use_inplace_activations(copy.deepcopy(decoder).requires_grad_(False))
         self.frozen["prior"] = self.prior

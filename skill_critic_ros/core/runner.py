@@ -66,6 +66,7 @@ FORK_ALGOS = ("skill_critic", "spirl")  # what may start at a skill_critic warm-
 FORKABLE_CHANGES = frozenset({
     "delta_a", "log_sigma_a", "alpha_a_init", "qa_target", "ll_prior", "arrival_regulariser",
     "target_entropy_per_dim", "ll_updates_per_step", "batch_size_ll", "ll_policy_delay_steps",
+    "ll_policy_obs", "ll_critic_obs",
 })
 # HL settings a diagnostic fork may change when asked to by name (``fork_state(allow=...)``, train_main
 # --fork-allow): constants of the HL update that no saved state holds (an optimiser's learning rate, say,

@@ -40,7 +40,7 @@ from msgs_py import qos, topics
 from msgs_py import state as state_msg
 from msgs_py import weights as weights_msg
 from skill_critic_ros.config import Param, ParamError
-from skill_critic_ros.core.algo import ALGOS, HL_POLICY_OBS, AlgoConfig, Agent
+from skill_critic_ros.core.algo import ALGOS, HL_POLICY_OBS, LL_POLICY_OBS, AlgoConfig, Agent
 from skill_critic_ros.core.io import CheckpointError, CheckpointMismatchError, safe_torch_load
 from skill_critic_ros.nodes.common import DropCounter, ParamNode, log_startup
 
@@ -67,6 +67,8 @@ COMMON_SCHEMA: tuple[Param, ...] = (
     Param("metrics_period", float, "seconds between counter messages on 'metrics'; 0 = none", 0.0, 3600.0),
     Param("hl_policy_obs", str, "what the HL policy reads (must be the trainer's): all observations, or only "
           "the skill prior's own inputs (prior)", choices=HL_POLICY_OBS),
+    Param("ll_policy_obs", str, "what the skill_critic LL policy reads (must be the trainer's): all observations, "
+          "or only the decoder's own inputs (decoder)", choices=LL_POLICY_OBS),
 )
 
 
@@ -122,7 +124,8 @@ class HeldWeights:
 
 
 # --------------------------------------------------------------------------------------- the Agent ---
-SHAPING = ("algo", "seed", "skill_checkpoint", "log_sigma_a", "actor_hidden", "reskill_residual_weight", "hl_policy_obs")
+SHAPING = ("algo", "seed", "skill_checkpoint", "log_sigma_a", "actor_hidden", "reskill_residual_weight", "hl_policy_obs",
+           "ll_policy_obs")
 
 
 def policy_config(node: str, params: Mapping[str, Any]) -> AlgoConfig:
@@ -157,9 +160,10 @@ def load_checkpoint_param(node: str, params: Mapping[str, Any]) -> dict | None:
         raise ParamError(f"parameter '{node}.checkpoint' = {path!r}: trained with algo {learner.get('algo')!r}, "
                          f"'{node}.algo' is {params['algo']!r}")
     saved = AlgoConfig.saved_config(learner.get("config") or {})
-    if saved.get("hl_policy_obs") != params["hl_policy_obs"]:
-        raise ParamError(f"parameter '{node}.hl_policy_obs' = {params['hl_policy_obs']!r}: the checkpoint {path!r} "
-                         f"was trained with hl_policy_obs {saved.get('hl_policy_obs')!r}")
+    for name in ("hl_policy_obs", "ll_policy_obs"):  # they shape the policies: another value cannot load
+        if saved.get(name) != params[name]:
+            raise ParamError(f"parameter '{node}.{name}' = {params[name]!r}: the checkpoint {path!r} "
+                             f"was trained with {name} {saved.get(name)!r}")
     return payload
 
 
