@@ -89,6 +89,7 @@ variants:
   # both read every observation. A fork of skill_critic_refobs's warm-up (the LL does nothing in the warm-up),
   # so with skill_critic_refobs and spirl_refobs it shows what the LL inputs change after the same warm-up.
   #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --seeds 2 3 --variants skill_critic_refall --stage1-skills benchmarks/results/stage1-medium-4bcfd96f/skills.pt
+  # Result (seeds 2 and 3, BENCHMARKS.md, "Results: what the LL reads"): no route either; 0 of 20 at 1M on both.
   - {name: skill_critic_refall, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs,
      set: {hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y", ll_policy_obs: decoder,
            ll_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
