@@ -111,3 +111,21 @@ def random_ll_batch(B: int, spec: EnvSpec, nz: int, H: int, seed: int = 0) -> di
         "next_obs": torch.from_numpy(g.uniform(lo, hi, (B, spec.obs_dim)).astype(np.float32)),
         "terminated": torch.zeros(B),
     }
+
+
+def assert_same_state(a, b, path="state"):
+    """Recursive bitwise equality of two (nested) state dicts."""
+    if isinstance(a, torch.Tensor):
+        assert isinstance(b, torch.Tensor) and a.dtype == b.dtype and torch.equal(a, b), path
+    elif isinstance(a, dict):
+        assert a.keys() == b.keys(), (path, sorted(set(a) ^ set(b)))
+        for k in a:
+            assert_same_state(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_same_state(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) and np.isnan(a):
+        assert np.isnan(b), path
+    else:
+        assert a == b, (path, a, b)

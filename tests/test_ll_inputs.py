@@ -19,7 +19,7 @@ from skill_critic_ros.core.algo import ADDED_PARAMS, AlgoConfig, Learner
 from skill_critic_ros.core.io import CheckpointMismatchError, safe_torch_load
 from skill_critic_ros.core.ll import one_hot_k
 from skill_critic_ros.core.runner import WARMUP_CHECKPOINT_NAME, fork_state, run_training
-from stage2_helpers import ToyPointEnv, tiny_cfg, tiny_skill_model, toy_spec
+from stage2_helpers import ToyPointEnv, assert_same_state, tiny_cfg, tiny_skill_model, toy_spec
 
 H, NZ = 4, 3
 REFERENCE = dict(ll_policy_obs="decoder", ll_critic_obs="pos_x, pos_y,vel_x,vel_y")
@@ -32,19 +32,6 @@ def _obs(spec, n=32, seed=0):
 
 def _run(cfg, sm):
     return run_training(cfg, env=ToyPointEnv(30), eval_env=ToyPointEnv(30), skill_model=sm, write=lambda s: None)
-
-
-def _same(a, b) -> bool:
-    """Bitwise equality of two nested state dicts."""
-    if isinstance(a, torch.Tensor):
-        return isinstance(b, torch.Tensor) and a.dtype == b.dtype and torch.equal(a, b)
-    if isinstance(a, dict):
-        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, (list, tuple)):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
-    if isinstance(a, float) and np.isnan(a):
-        return isinstance(b, float) and np.isnan(b)
-    return a == b
 
 
 def test_reference_inputs_policy_reads_the_decoders_inputs_and_critic_the_state():
@@ -87,7 +74,7 @@ def test_reference_inputs_train_and_resume_exactly(tmp_path):
     assert all(torch.isfinite(v).all() for v in full["learner"].ll.critic.state_dict().values())
     a, b = full["learner"].state_dict(), split["learner"].state_dict()
     a.pop("config"), b.pop("config")
-    assert _same(a, b)
+    assert_same_state(a, b)
 
 
 def test_a_default_warmup_forks_to_the_reference_ll_inputs(tmp_path):
@@ -104,7 +91,7 @@ def test_a_default_warmup_forks_to_the_reference_ll_inputs(tmp_path):
     for agent in (state["learner"]["agent"], state["acting_agent"]):  # the narrow policy: 4 features
         assert agent["ll"]["ll.net.feature_idx"].tolist() == [2, 3, 4, 5]
     assert state["learner"]["ll"]["critic"]["_feature_idx"].tolist() == [0, 1, 2, 3]
-    assert _same(state["learner"]["hl"], warm["learner"]["hl"])
+    assert_same_state(state["learner"]["hl"], warm["learner"]["hl"])
     (tmp_path / "fork").mkdir()
     torch.save(state, tmp_path / "fork" / "checkpoint.pt")
     out = _run(cfg, sm)

@@ -10,27 +10,9 @@ from skill_critic_ros.core.algo import Agent
 from skill_critic_ros.core.io import CheckpointError, CheckpointMismatchError, safe_torch_load
 from skill_critic_ros.core.runner import run_training
 from skill_critic_ros.core.skills import save_skill_checkpoint
-from stage2_helpers import ToyPointEnv, tiny_cfg, tiny_skill_model
+from stage2_helpers import ToyPointEnv, assert_same_state, tiny_cfg, tiny_skill_model
 
 H = 4
-
-
-def _assert_same(a, b, path="state"):
-    """Recursive bitwise equality of two (nested) state dicts."""
-    if isinstance(a, torch.Tensor):
-        assert isinstance(b, torch.Tensor) and a.dtype == b.dtype and torch.equal(a, b), path
-    elif isinstance(a, dict):
-        assert a.keys() == b.keys(), (path, sorted(set(a) ^ set(b)))
-        for k in a:
-            _assert_same(a[k], b[k], f"{path}.{k}")
-    elif isinstance(a, (list, tuple)):
-        assert len(a) == len(b), path
-        for i, (x, y) in enumerate(zip(a, b)):
-            _assert_same(x, y, f"{path}[{i}]")
-    elif isinstance(a, float) and np.isnan(a):
-        assert np.isnan(b), path
-    else:
-        assert a == b, (path, a, b)
 
 
 def _run(cfg, sm, quiet=True):
@@ -49,12 +31,12 @@ def test_resume_is_exact(tmp_path, algo):
     assert full["env_steps"] == split["env_steps"] == 110 and full["updates"] == split["updates"] > 0
     sa, sb = full["learner"].state_dict(), split["learner"].state_dict()
     assert sa.pop("config")["run_dir"] != sb.pop("config")["run_dir"]  # only paths and 'resume' differ
-    _assert_same(sa, sb)
+    assert_same_state(sa, sb)
     a = safe_torch_load(tmp_path / "full" / "checkpoint.pt")
     b = safe_torch_load(tmp_path / "split" / "checkpoint.pt")
     for s in (a, b):
         del s["learner"]["config"]
-    _assert_same({k: a[k] for k in ("learner", "assembler", "collector")},
+    assert_same_state({k: a[k] for k in ("learner", "assembler", "collector")},
                  {k: b[k] for k in ("learner", "assembler", "collector")})
 
 
@@ -161,7 +143,7 @@ def test_acting_policies_change_only_at_sync_points(tmp_path):
         learned = _run(cfg, sm)["learner"].agent.hl_state_dict()
         acting = safe_torch_load(tmp_path / str(steps) / "checkpoint.pt")["acting_agent"]["hl"]
         assert not all(torch.equal(learned[k], initial[k]) for k in initial)  # the HL has trained
-        _assert_same(acting, learned if synced else initial)
+        assert_same_state(acting, learned if synced else initial)
 
 
 def test_a_fork_at_the_warmup_checkpoint_continues_its_source_bit_for_bit(tmp_path):
@@ -181,7 +163,7 @@ def test_a_fork_at_the_warmup_checkpoint_continues_its_source_bit_for_bit(tmp_pa
     a, b = src["learner"].state_dict(), fork["learner"].state_dict()
     ca, cb = a.pop("config"), b.pop("config")
     assert {k for k in ca if ca[k] != cb[k]} == {"run_dir", "resume", "warmup_checkpoint"}
-    _assert_same(a, b)
+    assert_same_state(a, b)
     # other algorithms and runs without the flag keep no warm-up checkpoint
     _run(tiny_cfg("skill_critic", run_dir=str(tmp_path / "plain"), **common), sm)
     _run(tiny_cfg("reskill", run_dir=str(tmp_path / "reskill"), warmup_checkpoint=True, **common), sm)
@@ -204,8 +186,8 @@ def test_a_fork_rebuilds_the_ll_from_its_configuration_and_refuses_other_changes
     for agent in (state["learner"]["agent"], state["acting_agent"]):  # the LL policy: log std = new sigma_a
         assert torch.all(agent["ll"]["ll.log_std_head.bias"] == -2.0) and bool(agent["ll"]["ll_finetune"])
     assert torch.all(warm["learner"]["agent"]["ll"]["ll.log_std_head.bias"] == -3.0)
-    _assert_same(state["learner"]["hl"], warm["learner"]["hl"])
-    _assert_same(state["learner"]["replay_ll"], warm["learner"]["replay_ll"])
+    assert_same_state(state["learner"]["hl"], warm["learner"]["hl"])
+    assert_same_state(state["learner"]["replay_ll"], warm["learner"]["replay_ll"])
     (tmp_path / "fork").mkdir()
     torch.save(state, tmp_path / "fork" / "checkpoint.pt")
     out = _run(cfg, sm)
@@ -243,10 +225,10 @@ def test_a_spirl_fork_of_a_skill_critic_warmup_is_a_spirl_run_from_scratch(tmp_p
     a, b = scratch["learner"].state_dict(), fork["learner"].state_dict()
     ca, cb = a.pop("config"), b.pop("config")
     assert {k for k in ca if ca[k] != cb[k]} == {"run_dir", "resume", "delta_a"}
-    _assert_same(a, b)
+    assert_same_state(a, b)
     end = [safe_torch_load(tmp_path / d / "checkpoint.pt") for d in ("scratch", "fork")]
     for key in ("acting_agent", "assembler", "collector"):
-        _assert_same(end[0][key], end[1][key], key)
+        assert_same_state(end[0][key], end[1][key], key)
 
     def rows(run):  # the fork's own rows: every value the same as the run from scratch
         with open(tmp_path / run / "metrics.csv") as f:
@@ -397,7 +379,7 @@ def test_a_run_resumes_from_a_copied_stage1_and_refuses_another(tmp_path):
                           skill_checkpoint=str(copy), **base), sm)
     sa, sb = full["learner"].state_dict(), moved["learner"].state_dict()
     sa.pop("config"), sb.pop("config")
-    _assert_same(sa, sb)
+    assert_same_state(sa, sb)
     with pytest.raises(CheckpointMismatchError, match="skill_checkpoint.*other content"):
         _run(tiny_cfg("skill_critic", total_steps=90, run_dir=str(tmp_path / "moved"), resume=True,
                       skill_checkpoint=str(other), **base), sm)
