@@ -8,7 +8,7 @@ import os
 import stat
 from glob import glob
 
-from setuptools import find_packages, setup
+from setuptools import find_namespace_packages, setup
 
 PACKAGE = "skill_critic_ros"
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -65,8 +65,11 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     description="Skill-Critic hierarchical RL as a ROS 2 Jazzy node graph (PyTorch + MuJoCo)",
-    packages=find_packages(include=["skill_critic_ros*", "sim_bridge*", "msgs_py*"]),
-    package_data={"sim_bridge.maze": ["layouts/*.txt"]},
+    # Namespace discovery so that the data-only folder sim_bridge/maze/layouts is a package of its own (setuptools
+    # warns about, and will drop, data in importable folders that are not listed packages).
+    packages=find_namespace_packages(include=["skill_critic_ros*", "sim_bridge*", "msgs_py*"],
+                                     exclude=["*__pycache__"]),
+    package_data={"sim_bridge.maze.layouts": ["*.txt"]},
     include_package_data=True,
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
