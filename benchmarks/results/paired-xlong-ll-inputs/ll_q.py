@@ -1,16 +1,20 @@
 """Print ll_q.md: per run, the mean Q^a / KL_a / alpha_a / Q^z logged in the 25k steps up to fixed steps.
 
     python3 benchmarks/results/paired-xlong-ll-inputs/ll_q.py > benchmarks/results/paired-xlong-ll-inputs/ll_q.md
+    python3 benchmarks/results/paired-xlong-ll-inputs/ll_q.py RESULTS_DIR SEED [SEED ...] > RESULTS_DIR/ll_q.md
+
+RESULTS_DIR (default: this folder, seeds 2 and 3) holds ``runs/diagonal_maze/skill_critic_{refobs,refall}_s<seed>``.
 """
 import csv
+import sys
 from pathlib import Path
 
-HERE = Path(__file__).parent
 STEPS = (550_000, 600_000, 750_000, 1_000_000)
-RUNS = (("2", "`skill_critic_refobs`: LL reads everything", "skill_critic_refobs_s2"),
-        ("2", "`skill_critic_refall`: LL as the reference", "skill_critic_refall_s2"),
-        ("3", "`skill_critic_refobs`: LL reads everything", "skill_critic_refobs_s3"),
-        ("3", "`skill_critic_refall`: LL as the reference", "skill_critic_refall_s3"))
+LABELS = (("`skill_critic_refobs`: LL reads everything", "skill_critic_refobs_s{}"),
+          ("`skill_critic_refall`: LL as the reference", "skill_critic_refall_s{}"))
+HERE = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).parent
+SEEDS = sys.argv[2:] if len(sys.argv) > 2 else ["2", "3"]
+RUNS = tuple((seed, label, run.format(seed)) for seed in SEEDS for label, run in LABELS)
 
 
 def mean(rows, col, step):
