@@ -76,6 +76,7 @@ variants:
   # refobs: both as the reference; refcritic: only Q^z as the reference (pi_z reads everything).
   # Result (seeds 2 and 3): the warm-up divergence mostly goes (seed 3: mean Q^z 24,562 -> 73 at 400k, most of it
   # through the critic's inputs), but neither warm-up finds the route: 0 against 0 at 1M on both seeds.
+  # Seeds 0, 1 and 4 (--seeds 0 / --seeds 1 4): 772 against 0 on seed 0, 0 against 0 on seeds 1 and 4.
   - {name: skill_critic_refobs, task: diagonal_maze, algo: skill_critic,
      set: {warmup_checkpoint: true, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
   - {name: spirl_refobs, task: diagonal_maze, algo: spirl, fork_from: skill_critic_refobs,
@@ -90,6 +91,7 @@ variants:
   # so with skill_critic_refobs and spirl_refobs it shows what the LL inputs change after the same warm-up.
   #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --seeds 2 3 --variants skill_critic_refall --stage1-skills benchmarks/results/stage1-medium-4bcfd96f/skills.pt
   # Result (seeds 2 and 3, BENCHMARKS.md, "Results: what the LL reads"): no route either; 0 of 20 at 1M on both.
+  # Seeds 0, 1 and 4: 0 of 20 on each (seed 1 met the goal in 6 training episodes after 800k).
   - {name: skill_critic_refall, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs,
      set: {hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y", ll_policy_obs: decoder,
            ll_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
