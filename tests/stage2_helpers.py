@@ -116,7 +116,8 @@ def random_ll_batch(B: int, spec: EnvSpec, nz: int, H: int, seed: int = 0) -> di
 def assert_same_state(a, b, path="state"):
     """Recursive bitwise equality of two (nested) state dicts."""
     if isinstance(a, torch.Tensor):
-        assert isinstance(b, torch.Tensor) and a.dtype == b.dtype and torch.equal(a, b), path
+        assert isinstance(b, torch.Tensor) and a.dtype == b.dtype and a.shape == b.shape, path
+        assert torch.equal(a, b), f"{path}: {int((a != b).sum())} of {a.numel()} values differ"
     elif isinstance(a, dict):
         assert a.keys() == b.keys(), (path, sorted(set(a) ^ set(b)))
         for k in a:

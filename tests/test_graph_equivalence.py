@@ -12,36 +12,15 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
-import torch
-
 from graph_helpers import LL_POLICY, SELECTOR, SIM, TASK, TRAINER, node_cmd, write_tiny_skills
 from ros_helpers import Child
+from stage2_helpers import assert_same_state
 from sim_bridge import make_env
 from skill_critic_ros.core.algo import AlgoConfig
 from skill_critic_ros.core.io import safe_torch_load
 from skill_critic_ros.core.runner import fork_state, load_skill_model, run_training
 
 MAX_STEPS, TOTAL, SEED = 60, 300, 3
-
-
-def assert_same(a, b, path="learner"):
-    """Recursive bitwise equality of two nested state dicts."""
-    if isinstance(a, torch.Tensor):
-        assert isinstance(b, torch.Tensor) and a.dtype == b.dtype and a.shape == b.shape, path
-        assert torch.equal(a, b), f"{path}: {int((a != b).sum())} of {a.numel()} values differ"
-    elif isinstance(a, dict):
-        assert a.keys() == b.keys(), (path, sorted(set(a) ^ set(b)))
-        for k in a:
-            assert_same(a[k], b[k], f"{path}.{k}")
-    elif isinstance(a, (list, tuple)):
-        assert len(a) == len(b), path
-        for i, (x, y) in enumerate(zip(a, b)):
-            assert_same(x, y, f"{path}[{i}]")
-    elif isinstance(a, float) and np.isnan(a):
-        assert np.isnan(b), path
-    else:
-        assert a == b, (path, a, b)
 
 
 def test_graph_stores_and_learns_exactly_what_the_runner_does(tmp_path):
@@ -90,10 +69,10 @@ def test_graph_stores_and_learns_exactly_what_the_runner_does(tmp_path):
     # the run did what it should exercise: five episode ends, updates on both levels, several syncs
     assert g["replay_ll"]["size"] == TOTAL and g["replay_hl"]["size"] >= TOTAL // 4
     assert g["hl"]["updates"] > 0 and g["ll"]["updates"] > 0 and graph["weights_version"] >= 3
-    assert_same(g["replay_ll"], r["replay_ll"], "replay_ll")  # the stored transitions first (clearer failure)
-    assert_same(g["replay_hl"], r["replay_hl"], "replay_hl")
-    assert_same(g, r)
-    assert_same(graph["assembler"], runner["assembler"], "assembler")
+    assert_same_state(g["replay_ll"], r["replay_ll"], "replay_ll")  # the stored transitions first (clearer failure)
+    assert_same_state(g["replay_hl"], r["replay_hl"], "replay_hl")
+    assert_same_state(g, r, "learner")
+    assert_same_state(graph["assembler"], runner["assembler"], "assembler")
     # the fork point (warmup_checkpoint): both kept the learner as it stood when the warm-up ended
     gw, rw = (safe_torch_load(tmp_path / d / "checkpoint_warmup.pt") for d in ("graph", "runner"))
     assert gw["env_steps"] == rw["env_steps"] == 150 and gw["learner"]["ll"]["updates"] == 0
@@ -102,7 +81,7 @@ def test_graph_stores_and_learns_exactly_what_the_runner_does(tmp_path):
     assert forked["config"]["delta_a"] == forked["learner"]["config"]["delta_a"] == 2.0
     for s in (gw, rw):
         s["learner"].pop("config")
-    assert_same(gw["learner"], rw["learner"], "warm-up learner")
+    assert_same_state(gw["learner"], rw["learner"], "warm-up learner")
 
 
 def test_flat_sac_runs_without_a_selector_and_the_trainer_resumes(tmp_path):
@@ -144,7 +123,7 @@ def test_flat_sac_runs_without_a_selector_and_the_trainer_resumes(tmp_path):
     g, r = first["learner"], runner["learner"]
     g.pop("config"), r.pop("config")
     assert g["replay_hl"] is None and g["replay_ll"]["size"] == 150 and g["ll"]["updates"] == 60
-    assert_same(g, r)
+    assert_same_state(g, r, "learner")
 
     log = run(graph({"resume": True, "total_steps": 200}, "resumed"))
     assert "resumed at env step 150" in log and "done: 200 env steps" in log
@@ -153,4 +132,4 @@ def test_flat_sac_runs_without_a_selector_and_the_trainer_resumes(tmp_path):
     assert resumed["learner"]["ll"]["updates"] == 85  # 0.5 per env step after learning_starts = 30
     assert resumed["weights_version"] > first["weights_version"]
     kept = {k: v[:150] for k, v in resumed["learner"]["replay_ll"]["data"].items()}
-    assert_same(kept, first["learner"]["replay_ll"]["data"], "replay kept across the restart")
+    assert_same_state(kept, first["learner"]["replay_ll"]["data"], "replay kept across the restart")
