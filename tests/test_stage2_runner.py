@@ -37,7 +37,7 @@ def test_resume_is_exact(tmp_path, algo):
     for s in (a, b):
         del s["learner"]["config"]
     assert_same_state({k: a[k] for k in ("learner", "assembler", "collector")},
-                 {k: b[k] for k in ("learner", "assembler", "collector")})
+                      {k: b[k] for k in ("learner", "assembler", "collector")})
 
 
 def test_training_writes_metrics_and_a_checkpoint(tmp_path):
