@@ -30,7 +30,9 @@ in-process runner), so a crash of one run does not stop the others; ``--workers`
 Forks: a variant with ``fork_from: <variant>`` (skill_critic) starts at that variant's warm-up checkpoint
 of the same seed (``train_main --fork-from``; the source sets ``warmup_checkpoint: true``) with its own LL
 settings; a spirl variant forked so continues the warm-up with its HL alone (a SPiRL run from step 0, bit
-for bit). Sources are planned with their forks and run first; a fork waits until its fork point exists.
+for bit). A skill_critic fork with a longer ``hl_warmup_steps`` extends its source's warm-up, and may be
+a source itself (SPiRL continuing the extended warm-up). Sources are planned with their forks and run
+first; a fork waits until its fork point exists.
 
 Resuming: invoking the same command again skips runs whose ``done.json`` matches the budget's
 ``total_steps``, and continues every other run from its ``checkpoint.pt`` (``resume: true``); a run
@@ -198,8 +200,15 @@ def load_experiment(name_or_path: str) -> Experiment:
             continue
         src = by_key.get((v.task, v.fork_from))
         where = f"{path}: variant {v.name!r}: fork_from {v.fork_from!r}"
-        if src is None or src.fork_from:
-            raise DefinitionError(f"{where} must name a variant of task {v.task!r} that is not a fork itself")
+        if src is None:
+            raise DefinitionError(f"{where} must name a variant of task {v.task!r}")
+        chain = [v.name]
+        while src is not None and src.fork_from:  # a fork of a fork: the source extends its own source's warm-up
+            if src.name in chain:
+                raise DefinitionError(f"{where}: the forks form a cycle ({' -> '.join([*chain, src.name])})")
+            chain.append(src.name)
+            src = by_key.get((v.task, src.fork_from))
+        src = by_key[(v.task, v.fork_from)]
         if v.algo not in FORK_ALGOS or src.algo != "skill_critic":
             raise DefinitionError(f"{where}: only {' and '.join(FORK_ALGOS)} variants fork, from skill_critic variants")
         if src.overrides.get("warmup_checkpoint") is not True:
@@ -416,9 +425,19 @@ class Run:
         return last_csv_step(self.dir / "metrics.csv")
 
     @property
+    def warmup_steps(self) -> int:
+        """This run's ``hl_warmup_steps``."""
+        return int(self.trainer_values()["hl_warmup_steps"])
+
+    @property
     def first_step(self) -> int:
         """The env step this run's own work starts at: its source's warm-up end for a fork, else 0."""
-        return int(self.source.trainer_values()["hl_warmup_steps"]) if self.source is not None else 0
+        return self.source.warmup_steps if self.source is not None else 0
+
+    @property
+    def fork_depth(self) -> int:
+        """0 for a run from step 0, 1 for a fork of one, 2 for a fork of a fork (an extended warm-up's)."""
+        return 0 if self.source is None else 1 + self.source.fork_depth
 
     def steps_to_run(self) -> int:
         """The env steps this run itself trains (a fork: those after its fork point)."""
@@ -653,17 +672,27 @@ def plan_runs(exp: Experiment, budget: Budget, root: Path, seeds: Sequence[int] 
     runs = [Run(exp.name, budget, v, s, root, stage1, dict(extra or {}), python)
             for s in (seeds or exp.seeds) for v in chosen]  # seed-major: every variant gets seed 0 first
     by_key = {(r.variant.task, r.variant.name, r.seed): r for r in runs}
-    for r in runs:
-        if r.variant.fork_from:
+    pending = list(runs)
+    while pending:
+        r = pending.pop()
+        if r.variant.fork_from and r.source is None:
             src = by_key.get((r.variant.task, r.variant.fork_from, r.seed))
             if src is None:  # the source was filtered out: plan it too (it is skipped if done)
                 v = next(v for v in exp.variants if (v.task, v.name) == (r.variant.task, r.variant.fork_from))
                 src = by_key[(v.task, v.name, r.seed)] = Run(exp.name, budget, v, r.seed, root, stage1,
                                                               dict(extra or {}), python)
+                pending.append(src)
             r.source = src
     planned = list(by_key.values())
-    # sources before forks, so the workers start on the runs the forks wait for
-    return stage1, sorted(planned, key=lambda r: r.source is not None)
+    for r in planned:  # a source that is a fork itself writes a warm-up checkpoint only if it extends the warm-up
+        src = r.source
+        if src is not None and src.source is not None and not src.first_step < src.warmup_steps:
+            raise DefinitionError(
+                f"{r.name} forks from {src.name}, a fork at step {src.first_step} whose own warm-up ends there "
+                f"too (hl_warmup_steps {src.warmup_steps}): it never writes a warm-up checkpoint; a fork may "
+                f"be a source only if it extends its source's warm-up")
+    # sources before forks (and a fork's forks after it), so the workers start on the runs the forks wait for
+    return stage1, sorted(planned, key=lambda r: r.fork_depth)
 
 
 def run_experiment(stage1: Stage1, runs: list[Run], workers: int, progress_interval_s: float = 30.0,

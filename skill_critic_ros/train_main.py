@@ -8,6 +8,8 @@
 (``warmup_checkpoint``), with this run's LL settings, or a spirl run there (it continues the warm-up as
 SPiRL, the HL alone) (``skill_critic_ros.core.runner.fork_run``); if ``run_dir`` already holds a
 checkpoint and ``resume`` is true, that checkpoint is continued instead (the fork was made earlier).
+A skill_critic run with a longer ``hl_warmup_steps`` than the source's extends its warm-up (the run with
+that warm-up from step 0, bit for bit).
 ``--fork-allow delta_z[,gamma_z,max_step_reward]`` lets the fork change these HL settings too
 (``runner.DIAGNOSTIC_CHANGES``): a diagnostic that continues a warm-up made under other HL settings.
 

@@ -584,6 +584,51 @@ def test_fork_variants_start_at_their_sources_warmup_checkpoint(tiny):
         assert any(v.fork_from for v in experiments.load_experiment(name).variants)
 
 
+def test_a_fork_that_extends_the_warm_up_is_a_source_for_its_own_forks(tiny):
+    """The paper's 1M + 1M on a 500k warm-up already run: a skill_critic fork with a longer hl_warmup_steps
+    continues its source's warm-up (train_main --fork-from) and is exactly the run with that warm-up from
+    step 0; SPiRL forks from its warm-up checkpoint in turn (a fork of a fork)."""
+    import csv
+
+    longer = {"hl_warmup_steps": 200, "warmup_checkpoint": True}
+    variants = [
+        {"name": "sc_src", "task": "diagonal_maze", "algo": "skill_critic", "set": {"warmup_checkpoint": True}},
+        {"name": "sc_ext", "task": "diagonal_maze", "algo": "skill_critic", "fork_from": "sc_src", "set": longer},
+        {"name": "sp_ext", "task": "diagonal_maze", "algo": "spirl", "fork_from": "sc_ext",
+         "set": {"hl_warmup_steps": 200}},
+        {"name": "sc_200", "task": "diagonal_maze", "algo": "skill_critic", "set": longer},  # from step 0
+        {"name": "sp", "task": "diagonal_maze", "algo": "spirl"},
+    ]
+    f = tiny["tmp"] / "tiny_extend.yaml"
+    f.write_text(yaml.safe_dump(dict(TINY, name="tinyextend", variants=variants)))
+    exp = experiments.load_experiment(str(f))
+    _, runs = experiments.plan_runs(exp, exp.budget("tiny"), tiny["root"], variants=["sp_ext"])
+    assert [r.variant.name for r in runs] == ["sc_src", "sc_ext", "sp_ext"]  # both sources planned, in order
+    assert [(r.first_step, r.steps_to_run()) for r in runs] == [(0, 300), (100, 200), (200, 100)]
+    assert runs[2].command()[-1] == str(runs[1].dir / "checkpoint_warmup.pt")
+    assert experiments.main(["run", str(f), *tiny["base"], "--workers", "2",
+                             "--variants", "sp_ext", "sc_200", "sp"]) == 0
+    exp_dir = runs[0].dir.parent
+
+    def rows(name, after=-1):
+        with open(exp_dir / f"{name}_s0" / "metrics.csv") as fh:
+            return [{k: v for k, v in r.items() if v != "" and not k.startswith(("wall", "rate/"))}
+                    for r in csv.DictReader(fh) if int(float(r["step"])) > after]
+    assert rows("sc_ext") == rows("sc_200") and any("ll/q" in r for r in rows("sc_ext"))
+    assert rows("sp_ext", 200) == rows("sp", 200) and rows("sp", 200)
+    assert "warm-up extended to 200" in (exp_dir / "sc_ext_s0" / "train.log").read_text()
+    # a fork that does not extend the warm-up writes no warm-up checkpoint: no fork may wait for one
+    variants[1]["set"] = {"warmup_checkpoint": True}
+    f.write_text(yaml.safe_dump(dict(TINY, variants=variants)))
+    exp = experiments.load_experiment(str(f))
+    with pytest.raises(experiments.DefinitionError, match="never writes a warm-up checkpoint"):
+        experiments.plan_runs(exp, exp.budget("tiny"), tiny["root"], variants=["sp_ext"])
+    variants[0]["fork_from"] = "sc_ext"
+    f.write_text(yaml.safe_dump(dict(TINY, variants=variants)))
+    with pytest.raises(experiments.DefinitionError, match="cycle"):
+        experiments.load_experiment(str(f))
+
+
 def test_critic_check_compares_q_with_the_returns_that_followed(tiny, capsys):
     from benchmarks import critic_check
 

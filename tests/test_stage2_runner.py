@@ -249,6 +249,61 @@ def test_a_spirl_fork_of_a_skill_critic_warmup_is_a_spirl_run_from_scratch(tmp_p
         fork_state(safe_torch_load(tmp_path / "scratch" / "checkpoint.pt"), cfg, spec, sm)
 
 
+def test_an_extended_warmup_is_the_run_with_the_longer_warmup_from_step_0(tmp_path):
+    """A skill_critic fork with a longer hl_warmup_steps continues the source's warm-up (the LL stays at
+    the decoder mean): learner, acting policies, episode, warm-up checkpoint and every metrics row, those
+    of the source's warm-up end included, are those of a run that had the longer warm-up from step 0."""
+    import shutil
+
+    from skill_critic_ros.core.runner import WARMUP_CHECKPOINT_NAME, fork_state, rewrite_warmup_end_rows
+
+    spec = ToyPointEnv().spec
+    sm = tiny_skill_model(spec, H=H)
+    common = dict(policy_sync_interval=20, learning_starts=8, eval_interval=20, log_interval=10,
+                  warmup_checkpoint=True, total_steps=110)
+    _run(tiny_cfg("skill_critic", run_dir=str(tmp_path / "src"), hl_warmup_steps=40, **common), sm)
+    scratch = _run(tiny_cfg("skill_critic", run_dir=str(tmp_path / "scratch"), hl_warmup_steps=80, **common), sm)
+    warm = safe_torch_load(tmp_path / "src" / WARMUP_CHECKPOINT_NAME)
+    assert bool(warm["acting_agent"]["ll"]["ll_finetune"])  # the source's LL acts from step 40 on
+    cfg = tiny_cfg("skill_critic", run_dir=str(tmp_path / "ext"), hl_warmup_steps=80, resume=True, **common)
+    state = fork_state(warm, cfg, spec, sm)
+    for agent in (state["learner"]["agent"], state["acting_agent"]):
+        assert not bool(agent["ll"]["ll_finetune"])
+    (tmp_path / "ext").mkdir()
+    torch.save(state, tmp_path / "ext" / "checkpoint.pt")
+    shutil.copyfile(tmp_path / "src" / "metrics.csv", tmp_path / "ext" / "metrics.csv")
+    rewrite_warmup_end_rows(tmp_path / "ext" / "metrics.csv", state, cfg, sm, ToyPointEnv(30))
+    ext = _run(cfg, sm)
+    assert ext["learner"].ll.updates > 0  # the joint phase ran after the new warm-up end
+    a, b = scratch["learner"].state_dict(), ext["learner"].state_dict()
+    ca, cb = a.pop("config"), b.pop("config")
+    assert {k for k in ca if ca[k] != cb[k]} == {"run_dir", "resume"}
+    assert_same_state(a, b)
+    for name in ("checkpoint.pt", WARMUP_CHECKPOINT_NAME):
+        end = [safe_torch_load(tmp_path / d / name) for d in ("scratch", "ext")]
+        assert end[0]["env_steps"] == end[1]["env_steps"] == (110 if name == "checkpoint.pt" else 80)
+        for key in ("learner", "acting_agent", "assembler", "collector"):
+            x, y = dict(end[0][key]), dict(end[1][key])
+            x.pop("config", None), y.pop("config", None)
+            assert_same_state(x, y, f"{name}: {key}")
+
+    def rows(run):
+        with open(tmp_path / run / "metrics.csv") as f:
+            return [{k: v for k, v in r.items() if not k.startswith(("wall", "rate/"))} for r in csv.DictReader(f)]
+    assert rows("scratch") == rows("ext")
+    assert [r["schedule/warmup"] for r in rows("ext") if r["step"] == "40" and r["schedule/warmup"]] == ["1.0"]
+    # only longer, and only from a warm-up that ended on a sync point of the acting policies
+    with pytest.raises(CheckpointMismatchError, match="longer warm-up"):
+        fork_state(warm, tiny_cfg("skill_critic", **{**common, "hl_warmup_steps": 20}), spec, sm)
+    with pytest.raises(CheckpointMismatchError, match="hl_warmup_steps"):  # spirl continues it as it is
+        fork_state(warm, tiny_cfg("spirl", **{**common, "hl_warmup_steps": 80}), spec, sm)
+    odd = {**common, "policy_sync_interval": 30, "total_steps": 41}
+    _run(tiny_cfg("skill_critic", run_dir=str(tmp_path / "odd"), hl_warmup_steps=40, **odd), sm)
+    with pytest.raises(CheckpointMismatchError, match="extended warm-up needs .* sync point"):
+        fork_state(safe_torch_load(tmp_path / "odd" / WARMUP_CHECKPOINT_NAME),
+                   tiny_cfg("skill_critic", **{**odd, "hl_warmup_steps": 80}), spec, sm)
+
+
 def test_train_main_fork_from_starts_at_the_source_then_resumes_its_own_checkpoint(tmp_path, capsys):
     import csv as _csv
 

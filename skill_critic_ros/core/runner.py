@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import shutil
 import sys
 import time
@@ -348,6 +349,11 @@ def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model, allow: frozense
     spirl (``_spirl_continuation``), the source stands exactly at the end of its warm-up with no LL update
     made, and the configurations differ only in RESUMABLE_CHANGES, FORKABLE_CHANGES and ``allow`` (a
     subset of DIAGNOSTIC_CHANGES).
+
+    A skill_critic ``cfg`` with a longer ``hl_warmup_steps`` than the source's extends the warm-up
+    (``is_warmup_extension``): the LL stays frozen at the decoder mean until the new end, so the run is
+    the one that had the longer warm-up from step 0, bit for bit (its metrics rows at the source's
+    warm-up end are rewritten by ``fork_run``). Its source's warm-up must end on a policy sync point.
     """
     if not set(allow) <= DIAGNOSTIC_CHANGES:
         raise CheckpointMismatchError(
@@ -365,15 +371,20 @@ def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model, allow: frozense
         raise CheckpointMismatchError(
             f"a fork starts at the end of the HL warm-up: this checkpoint is at env step {steps} with "
             f"{source['learner']['ll']['updates']} LL updates, its warm-up ends at {saved['hl_warmup_steps']}")
-    changeable = FORKABLE_CHANGES | allow | ({"algo"} if cfg.algo == "spirl" else frozenset())
+    extends = is_warmup_extension(source, cfg)
+    changeable = (FORKABLE_CHANGES | allow | ({"algo"} if cfg.algo == "spirl" else frozenset())
+                  | ({"hl_warmup_steps"} if extends else frozenset()))
     text = config_changes(saved, cfg, RESUMABLE_CHANGES | changeable)
     if text:
-        raise CheckpointMismatchError(f"a fork may change only {sorted(changeable)} ({text})")
-    if cfg.algo == "spirl" and int(saved["hl_warmup_steps"]) % cfg.policy_sync_interval:
-        # skill_critic syncs the acting policies at the end of its warm-up as well, spirl only every
-        # policy_sync_interval steps
+        hint = ("; hl_warmup_steps only to a longer warm-up of skill_critic"
+                if "hl_warmup_steps" in text and cfg.algo == "skill_critic" else "")
+        raise CheckpointMismatchError(f"a fork may change only {sorted(changeable)} ({text}){hint}")
+    if (cfg.algo == "spirl" or extends) and int(saved["hl_warmup_steps"]) % cfg.policy_sync_interval:
+        # skill_critic syncs the acting policies at the end of its warm-up as well, spirl (and a run whose
+        # warm-up goes on) only every policy_sync_interval steps
+        what = "an extended warm-up" if extends else "a spirl fork"
         raise CheckpointMismatchError(
-            f"a spirl fork needs the source's warm-up ({saved['hl_warmup_steps']} steps) to end on a policy "
+            f"{what} needs the source's warm-up ({saved['hl_warmup_steps']} steps) to end on a policy "
             f"sync point (policy_sync_interval {cfg.policy_sync_interval}), or its acting HL would differ")
     now = cfg.to_dict()
     # seeded like the source, so with unchanged settings its LL is the source's, bit for bit
@@ -387,10 +398,17 @@ def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model, allow: frozense
     if "acting_agent" in source:  # the runner's; the trainer node's checkpoints hold the learner's only
         state["acting_agent"] = dict(source["acting_agent"])
         agents.append(state["acting_agent"])
-    for agent in agents:  # the fresh LL policy, the source's warm-up flag
-        agent["ll"] = {**fresh["agent"]["ll"], "ll_finetune": agent["ll"]["ll_finetune"]}
+    for agent in agents:  # the fresh LL policy; the warm-up flag: the source's, or still warming up
+        finetune = torch.tensor(False) if extends else agent["ll"]["ll_finetune"]
+        agent["ll"] = {**fresh["agent"]["ll"], "ll_finetune": finetune}
     state["learner"] = learner
     return state
+
+
+def is_warmup_extension(source: dict, cfg: AlgoConfig) -> bool:
+    """True if ``cfg`` continues the warm-up checkpoint ``source`` as a skill_critic run whose HL warm-up
+    is longer than the source's (the source ended its warm-up at its env step; this run's goes on)."""
+    return cfg.algo == "skill_critic" and cfg.hl_warmup_steps > int(source["env_steps"])
 
 
 def _spirl_continuation(source: dict, now: dict, fresh: dict) -> dict:
@@ -419,7 +437,8 @@ def fork_run(source_path: str | Path, cfg: AlgoConfig, write: Callable[[str], No
     source_path = Path(source_path)
     source = safe_torch_load(source_path)
     env = make_task_env(cfg)
-    state = fork_state(source, cfg, env.spec, load_skill_model(cfg, env.spec), allow)
+    skill_model = load_skill_model(cfg, env.spec)
+    state = fork_state(source, cfg, env.spec, skill_model, allow)
     run_dir = Path(cfg.path("run_dir"))
     run_dir.mkdir(parents=True, exist_ok=True)
     ckpt = run_dir / CHECKPOINT_NAME
@@ -428,8 +447,43 @@ def fork_run(source_path: str | Path, cfg: AlgoConfig, write: Callable[[str], No
     if src_csv.is_file() and src_csv.resolve() != dst_csv.resolve():
         shutil.copyfile(src_csv, dst_csv)  # run_training's resume drops the rows after the fork
     changed = f" (diagnostic: {', '.join(f'{k}={getattr(cfg, k)}' for k in sorted(allow))})" if allow else ""
+    if is_warmup_extension(source, cfg):
+        if dst_csv.is_file():
+            rewrite_warmup_end_rows(dst_csv, state, cfg, skill_model, make_task_env(cfg))
+        changed += f" (its warm-up extended to {cfg.hl_warmup_steps} env steps)"
     write(f"[{cfg.algo} {cfg.task}] forked from {source_path} at env step {state['env_steps']}{changed}")
     return ckpt
+
+
+def rewrite_warmup_end_rows(csv_path: Path, state: dict, cfg: AlgoConfig, skill_model, eval_env) -> None:
+    """For a warm-up extension (``state`` from fork_state, config ``cfg``): the rows its source logged at
+    the end of its warm-up, rewritten as a run whose warm-up goes on logs them -- still in the warm-up
+    (``schedule/warmup``) and evaluated on ``eval_env`` with the LL at the decoder mean (the source's
+    evaluation there used its new LL policy). Everything else in those rows stays the source's."""
+    import csv
+
+    step = int(state["env_steps"])
+    with open(csv_path, newline="") as f:
+        reader = csv.DictReader(f)
+        columns, rows = list(reader.fieldnames or []), list(reader)
+    evals = None
+    for row in rows:
+        if int(float(row["step"])) != step:
+            continue
+        if row.get("schedule/warmup"):
+            row["schedule/warmup"] = "1.0"
+        if row.get("eval/return"):
+            if evals is None:  # as run_training's run_eval: the learner's agent, deterministic
+                agent = Agent.build(cfg, eval_env.spec, skill_model, cfg.seed)
+                agent.load_state_dict(state["learner"]["agent"])
+                evals = evaluate(agent, eval_env, cfg.eval_episodes, cfg.seed)
+            row.update({k: str(v) for k, v in evals.items() if k in row})
+    tmp = csv_path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=columns)
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, csv_path)
 
 
 def run_training(
