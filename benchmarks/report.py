@@ -630,12 +630,16 @@ def phase_counts(r: RunData, edges: Sequence[int]) -> list[str]:
 def phase_table(groups: dict, budget_def: dict | None) -> list[str]:
     """Per run: the training episodes that reached the goal in each quarter of the budget (a final
     evaluation of a few episodes swings widely; this shows when a method found the goal and whether it
-    kept it), and the LL's divergence and temperature at the last update (algorithms with an LL update)."""
+    kept it), and the LL's divergence and temperature at the last update (algorithms with an LL update).
+    The quarters are those of the budget's total_steps, or of the longest run (its done.json's total_steps,
+    else its last logged step) where one is longer: a variant with its own schedule, e.g. an extended
+    warm-up."""
     runs = sorted((r for rs in groups.values() for r in rs), key=lambda r: (r.task, label(r.variant), r.pipeline, r.seed))
     runs = [r for r in runs if len(r.series("episode/success")[0])]
     if not runs:
         return []
-    total = int((budget_def or {}).get("trainer", {}).get("total_steps") or max(r.last_step() for r in runs))
+    total = max(int((budget_def or {}).get("trainer", {}).get("total_steps") or 0),
+                *(int((r.done or {}).get("total_steps") or r.last_step()) for r in runs))
     edges = [round(total * i / 4) for i in range(5)]
     heads = [f"{fmt_steps(lo)}-{fmt_steps(hi)}" for lo, hi in zip(edges[:-1], edges[1:])]
     lines = ["Training episodes that reached the goal, per quarter of the budget (reached/episodes), the first "

@@ -224,6 +224,26 @@ def test_the_last_tenth_of_a_run_averages_its_last_evaluations():
     assert row["final eval return"] == "0.0" and row["eval return (last 10 %)"] == "305.0"
 
 
+def test_the_phase_table_spans_the_longest_run_of_a_report():
+    """Quarters of the budget, or of a longer run's own schedule (an extended warm-up: 2M in a 1M budget)."""
+    def run(variant, total, success_at):
+        steps = np.arange(2000.0, total + 1, 2000.0)
+        success = np.isin(steps, success_at).astype(float)
+        return report.RunData(dir=Path("."), task="diagonal_maze", variant=variant, algo="spirl", seed=1,
+                              pipeline="in-process", columns={"episode/success": (steps, success)},
+                              done={"total_steps": total})
+    budget = {"trainer": {"total_steps": 1_000_000}}
+    short = run("spirl", 1_000_000, [600_000.0])
+    long = run("spirl_w1m", 2_000_000, [1_600_000.0])
+    table = report.phase_table({"a": [short, long]}, budget)
+    head = next(line for line in table if line.startswith("| task"))
+    assert "0-500k" in head and "1.5M-2M" in head
+    rows = {line.split(" | ")[1]: line.split(" | ")[4:8] for line in table if line.startswith("| diagonal_maze")}
+    assert rows == {"SPiRL": ["0/250", "1/250", "0/0", "0/0"], "spirl_w1m": ["0/250", "0/250", "0/250", "1/250"]}
+    head = next(line for line in report.phase_table({"a": [short]}, budget) if line.startswith("| task"))
+    assert "750k-1M" in head
+
+
 def test_report_writes_curves_trajectories_and_table(tiny):
     tmp = tiny["tmp"]
     # a run dir as the trainer node leaves it: metrics.csv + checkpoint (config inside), no harness files
