@@ -442,7 +442,6 @@ def fork_run(source_path: str | Path, cfg: AlgoConfig, write: Callable[[str], No
     run_dir = Path(cfg.path("run_dir"))
     run_dir.mkdir(parents=True, exist_ok=True)
     ckpt = run_dir / CHECKPOINT_NAME
-    atomic_torch_save(state, ckpt)
     src_csv, dst_csv = source_path.parent / "metrics.csv", run_dir / "metrics.csv"
     if src_csv.is_file() and src_csv.resolve() != dst_csv.resolve():
         shutil.copyfile(src_csv, dst_csv)  # run_training's resume drops the rows after the fork
@@ -451,6 +450,7 @@ def fork_run(source_path: str | Path, cfg: AlgoConfig, write: Callable[[str], No
         if dst_csv.is_file():
             rewrite_warmup_end_rows(dst_csv, state, cfg, skill_model, make_task_env(cfg))
         changed += f" (its warm-up extended to {cfg.hl_warmup_steps} env steps)"
+    atomic_torch_save(state, ckpt)  # last: a run dir with a checkpoint holds a finished fork (train_main)
     write(f"[{cfg.algo} {cfg.task}] forked from {source_path} at env step {state['env_steps']}{changed}")
     return ckpt
 
