@@ -15,9 +15,17 @@ from stage2_helpers import ToyPointEnv, assert_same_state, tiny_cfg, tiny_skill_
 H = 4
 
 
-def _run(cfg, sm, quiet=True):
-    return run_training(cfg, env=ToyPointEnv(30), eval_env=ToyPointEnv(30), skill_model=sm,
+def _run(cfg, sm, quiet=True, eval_env=None):
+    return run_training(cfg, env=ToyPointEnv(30), eval_env=eval_env or ToyPointEnv(30), skill_model=sm,
                         write=(lambda s: None) if quiet else print)
+
+
+class DistanceToyEnv(ToyPointEnv):
+    """ToyPointEnv rewarded by minus the distance to the goal: an evaluation that any change of policy moves."""
+
+    def step(self, action):
+        obs, _, terminated, truncated, info = super().step(action)
+        return obs, -float(np.linalg.norm(self._pos - self._goal)), terminated, truncated, info
 
 
 @pytest.mark.parametrize("algo", ["skill_critic", "reskill", "sac"])
@@ -255,14 +263,17 @@ def test_an_extended_warmup_is_the_run_with_the_longer_warmup_from_step_0(tmp_pa
     of the source's warm-up end included, are those of a run that had the longer warm-up from step 0."""
     import shutil
 
+    from skill_critic_ros.core.logger import MetricLogger
     from skill_critic_ros.core.runner import WARMUP_CHECKPOINT_NAME, fork_state, rewrite_warmup_end_rows
 
     spec = ToyPointEnv().spec
     sm = tiny_skill_model(spec, H=H)
     common = dict(policy_sync_interval=20, learning_starts=8, eval_interval=20, log_interval=10,
                   warmup_checkpoint=True, total_steps=110)
-    _run(tiny_cfg("skill_critic", run_dir=str(tmp_path / "src"), hl_warmup_steps=40, **common), sm)
-    scratch = _run(tiny_cfg("skill_critic", run_dir=str(tmp_path / "scratch"), hl_warmup_steps=80, **common), sm)
+    _run(tiny_cfg("skill_critic", run_dir=str(tmp_path / "src"), hl_warmup_steps=40, **common), sm,
+         eval_env=DistanceToyEnv(30))
+    scratch = _run(tiny_cfg("skill_critic", run_dir=str(tmp_path / "scratch"), hl_warmup_steps=80, **common), sm,
+                   eval_env=DistanceToyEnv(30))
     warm = safe_torch_load(tmp_path / "src" / WARMUP_CHECKPOINT_NAME)
     assert bool(warm["acting_agent"]["ll"]["ll_finetune"])  # the source's LL acts from step 40 on
     cfg = tiny_cfg("skill_critic", run_dir=str(tmp_path / "ext"), hl_warmup_steps=80, resume=True, **common)
@@ -272,8 +283,8 @@ def test_an_extended_warmup_is_the_run_with_the_longer_warmup_from_step_0(tmp_pa
     (tmp_path / "ext").mkdir()
     torch.save(state, tmp_path / "ext" / "checkpoint.pt")
     shutil.copyfile(tmp_path / "src" / "metrics.csv", tmp_path / "ext" / "metrics.csv")
-    rewrite_warmup_end_rows(tmp_path / "ext" / "metrics.csv", state, cfg, sm, ToyPointEnv(30))
-    ext = _run(cfg, sm)
+    rewrite_warmup_end_rows(MetricLogger(tmp_path / "ext", tensorboard=False), state, cfg, sm, DistanceToyEnv(30))
+    ext = _run(cfg, sm, eval_env=DistanceToyEnv(30))
     assert ext["learner"].ll.updates > 0  # the joint phase ran after the new warm-up end
     a, b = scratch["learner"].state_dict(), ext["learner"].state_dict()
     ca, cb = a.pop("config"), b.pop("config")
@@ -291,6 +302,11 @@ def test_an_extended_warmup_is_the_run_with_the_longer_warmup_from_step_0(tmp_pa
         with open(tmp_path / run / "metrics.csv") as f:
             return [{k: v for k, v in r.items() if not k.startswith(("wall", "rate/"))} for r in csv.DictReader(f)]
     assert rows("scratch") == rows("ext")
+
+    def eval_at(run, step):
+        return [r["eval/return"] for r in rows(run) if r["step"] == step and r["eval/return"]]
+    assert eval_at("src", "40") != eval_at("scratch", "40")  # the source evaluated its LL policy there
+    assert eval_at("src", "20") == eval_at("scratch", "20")
     assert [r["schedule/warmup"] for r in rows("ext") if r["step"] == "40" and r["schedule/warmup"]] == ["1.0"]
     # only longer, and only from a warm-up that ended on a sync point of the acting policies
     with pytest.raises(CheckpointMismatchError, match="longer warm-up"):

@@ -52,6 +52,26 @@ class MetricLogger:
         self._rows = [r for r in self._rows if int(float(r["step"])) <= step]
         self._rewrite()
 
+    def update_step(self, step: int, values: Mapping[str, float]) -> int:
+        """Overwrite ``values`` in the rows logged at ``step``, in the columns each row filled (a measurement
+        redone; a column a row left empty stays empty), and rewrite the CSV atomically. Returns the number
+        of rows changed. TensorBoard keeps what was logged."""
+        changed = 0
+        for row in self._rows:
+            if int(float(row["step"])) != int(step):
+                continue
+            filled = {k: float(v) for k, v in values.items() if row.get(k) not in (None, "")}
+            if filled:
+                row.update(filled)
+                changed += 1
+        if changed:
+            self._rewrite()
+        return changed
+
+    def has_value(self, step: int, key: str) -> bool:
+        """True if a row logged at ``step`` filled column ``key``."""
+        return any(int(float(r["step"])) == int(step) and r.get(key) not in (None, "") for r in self._rows)
+
     def _rewrite(self) -> None:
         tmp = self.csv_path.with_suffix(".csv.tmp")
         with open(tmp, "w", newline="") as f:

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import shutil
 import sys
 import time
@@ -444,46 +443,31 @@ def fork_run(source_path: str | Path, cfg: AlgoConfig, write: Callable[[str], No
     ckpt = run_dir / CHECKPOINT_NAME
     src_csv, dst_csv = source_path.parent / "metrics.csv", run_dir / "metrics.csv"
     if src_csv.is_file() and src_csv.resolve() != dst_csv.resolve():
-        shutil.copyfile(src_csv, dst_csv)  # run_training's resume drops the rows after the fork
+        shutil.copyfile(src_csv, dst_csv)
+    logged = MetricLogger(run_dir, tensorboard=False) if dst_csv.is_file() else None
+    if logged is not None:
+        logged.truncate_after(int(state["env_steps"]))  # the source's rows to the fork, as a resume keeps them
     changed = f" (diagnostic: {', '.join(f'{k}={getattr(cfg, k)}' for k in sorted(allow))})" if allow else ""
     if is_warmup_extension(source, cfg):
-        if dst_csv.is_file():
-            rewrite_warmup_end_rows(dst_csv, state, cfg, skill_model, make_task_env(cfg))
+        if logged is not None:
+            rewrite_warmup_end_rows(logged, state, cfg, skill_model, make_task_env(cfg))
         changed += f" (its warm-up extended to {cfg.hl_warmup_steps} env steps)"
     atomic_torch_save(state, ckpt)  # last: a run dir with a checkpoint holds a finished fork (train_main)
     write(f"[{cfg.algo} {cfg.task}] forked from {source_path} at env step {state['env_steps']}{changed}")
     return ckpt
 
 
-def rewrite_warmup_end_rows(csv_path: Path, state: dict, cfg: AlgoConfig, skill_model, eval_env) -> None:
+def rewrite_warmup_end_rows(logged: MetricLogger, state: dict, cfg: AlgoConfig, skill_model, eval_env) -> None:
     """For a warm-up extension (``state`` from fork_state, config ``cfg``): the rows its source logged at
-    the end of its warm-up, rewritten as a run whose warm-up goes on logs them -- still in the warm-up
-    (``schedule/warmup``) and evaluated on ``eval_env`` with the LL at the decoder mean (the source's
-    evaluation there used its new LL policy). Everything else in those rows stays the source's."""
-    import csv
-
+    the end of its warm-up (in ``logged``, the fork's metrics), rewritten as a run whose warm-up goes on
+    logs them -- still in the warm-up (``schedule/warmup``) and evaluated on ``eval_env`` with the LL at
+    the decoder mean (the source's evaluation there used its new LL policy). The rest stays the source's."""
     step = int(state["env_steps"])
-    with open(csv_path, newline="") as f:
-        reader = csv.DictReader(f)
-        columns, rows = list(reader.fieldnames or []), list(reader)
-    evals = None
-    for row in rows:
-        if int(float(row["step"])) != step:
-            continue
-        if row.get("schedule/warmup"):
-            row["schedule/warmup"] = "1.0"
-        if row.get("eval/return"):
-            if evals is None:  # as run_training's run_eval: the learner's agent, deterministic
-                agent = Agent.build(cfg, eval_env.spec, skill_model, cfg.seed)
-                agent.load_state_dict(state["learner"]["agent"])
-                evals = evaluate(agent, eval_env, cfg.eval_episodes, cfg.seed)
-            row.update({k: str(v) for k, v in evals.items() if k in row})
-    tmp = csv_path.with_suffix(".csv.tmp")
-    with open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=columns)
-        w.writeheader()
-        w.writerows(rows)
-    os.replace(tmp, csv_path)
+    logged.update_step(step, {"schedule/warmup": 1.0})
+    if logged.has_value(step, "eval/return"):  # as run_training's run_eval: the learner's agent, deterministic
+        agent = Agent.build(cfg, eval_env.spec, skill_model, cfg.seed)
+        agent.load_state_dict(state["learner"]["agent"])
+        logged.update_step(step, evaluate(agent, eval_env, cfg.eval_episodes, cfg.seed))
 
 
 def run_training(
