@@ -57,10 +57,8 @@ class MetricLogger:
         redone; a column a row left empty stays empty), and rewrite the CSV atomically. Returns the number
         of rows changed. TensorBoard keeps what was logged."""
         changed = 0
-        for row in self._rows:
-            if int(float(row["step"])) != int(step):
-                continue
-            filled = {k: float(v) for k, v in values.items() if row.get(k) not in (None, "")}
+        for row in self._rows_at(step):
+            filled = {k: float(v) for k, v in values.items() if _filled(row, k)}
             if filled:
                 row.update(filled)
                 changed += 1
@@ -70,7 +68,10 @@ class MetricLogger:
 
     def has_value(self, step: int, key: str) -> bool:
         """True if a row logged at ``step`` filled column ``key``."""
-        return any(int(float(r["step"])) == int(step) and r.get(key) not in (None, "") for r in self._rows)
+        return any(_filled(r, key) for r in self._rows_at(step))
+
+    def _rows_at(self, step: int) -> list[dict]:
+        return [r for r in self._rows if int(float(r["step"])) == int(step)]
 
     def _rewrite(self) -> None:
         tmp = self.csv_path.with_suffix(".csv.tmp")
@@ -89,3 +90,8 @@ class MetricLogger:
         if self._tb is not None:
             self._tb.close()
             self._tb = None
+
+
+def _filled(row: Mapping, key: str) -> bool:
+    """A CSV row (read back or logged) holds a value in column ``key``."""
+    return row.get(key) not in (None, "")

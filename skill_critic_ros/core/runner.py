@@ -463,11 +463,12 @@ def rewrite_warmup_end_rows(logged: MetricLogger, state: dict, cfg: AlgoConfig, 
     logs them -- still in the warm-up (``schedule/warmup``) and evaluated on ``eval_env`` with the LL at
     the decoder mean (the source's evaluation there used its new LL policy). The rest stays the source's."""
     step = int(state["env_steps"])
-    logged.update_step(step, {"schedule/warmup": 1.0})
+    values = {"schedule/warmup": 1.0}
     if logged.has_value(step, "eval/return"):  # as run_training's run_eval: the learner's agent, deterministic
         agent = Agent.build(cfg, eval_env.spec, skill_model, cfg.seed)
         agent.load_state_dict(state["learner"]["agent"])
-        logged.update_step(step, evaluate(agent, eval_env, cfg.eval_episodes, cfg.seed))
+        values.update(evaluate(agent, eval_env, cfg.eval_episodes, cfg.seed))
+    logged.update_step(step, values)  # each row keeps its own columns: the warm-up flag, the evaluation
 
 
 def run_training(
