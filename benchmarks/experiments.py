@@ -32,7 +32,11 @@ of the same seed (``train_main --fork-from``; the source sets ``warmup_checkpoin
 settings; a spirl variant forked so continues the warm-up with its HL alone (a SPiRL run from step 0, bit
 for bit). A skill_critic fork with a longer ``hl_warmup_steps`` extends its source's warm-up, and may be
 a source itself (SPiRL continuing the extended warm-up). Sources are planned with their forks and run
-first; a fork waits until its fork point exists.
+first; a fork waits until its fork point exists. A source that was not asked for (``--variants`` names
+its fork only) runs to its fork point and no further -- its warm-up checkpoint is all the fork needs --
+and is left there, unfinished, to be continued when it is asked for itself. (Every run ends with an
+evaluation; where the warm-up end is no evaluation point, the source's metrics, and so its forks', hold
+that one extra evaluation row at the fork point.)
 
 Resuming: invoking the same command again skips runs whose ``done.json`` matches the budget's
 ``total_steps``, and continues every other run from its ``checkpoint.pt`` (``resume: true``); a run
@@ -378,6 +382,7 @@ class Run:
     extra: dict = field(default_factory=dict)  # command-line --set overrides (all runs)
     python: str = sys.executable
     source: "Run | None" = None  # the run whose warm-up checkpoint this one forks from (variant.fork_from)
+    to_fork_point: bool = False  # planned only as a source: run to its own warm-up checkpoint, no further
 
     @property
     def name(self) -> str:
@@ -394,6 +399,24 @@ class Run:
     def trainer_values(self) -> dict:
         return {**self.budget.trainer, **self.variant.overrides, **self.extra}
 
+    def invocation_values(self) -> dict:
+        """The trainer values of this invocation: ``trainer_values`` with ``total_steps`` at ``stop_step``."""
+        return {**self.trainer_values(), "total_steps": self.stop_step}
+
+    @property
+    def stop_step(self) -> int:
+        """The env step this invocation trains to: the warm-up end for a source run to its fork point."""
+        return self.warmup_steps if self.to_fork_point else self.total_steps
+
+    @property
+    def warmup_checkpoint(self) -> Path:
+        """This run's own warm-up checkpoint (written if it sets ``warmup_checkpoint: true``)."""
+        return self.dir / WARMUP_CHECKPOINT_NAME
+
+    def reached(self) -> bool:
+        """Nothing left to do in this invocation: done, or (a source run to its fork point) that point exists."""
+        return self.done() is not None or (self.to_fork_point and self.warmup_checkpoint.is_file())
+
     def command(self) -> list[str]:
         task_file = ROOT / "params" / "tasks" / f"{self.variant.task}.yaml"
         files = ["--params-file", str(task_file)] if task_file.is_file() else []
@@ -402,12 +425,12 @@ class Run:
                  "num_threads": 1}
         fork = ["--fork-from", str(self.fork_point)] if self.source is not None else []
         return [self.python, "-m", "skill_critic_ros.train_main", *files,
-                *set_args(self.trainer_values()), *set_args(owned), *fork]
+                *set_args(self.invocation_values()), *set_args(owned), *fork]
 
     @property
     def fork_point(self) -> Path:
         """The source's warm-up checkpoint (fork runs only)."""
-        return self.source.dir / WARMUP_CHECKPOINT_NAME
+        return self.source.warmup_checkpoint
 
     def done(self) -> dict | None:
         """The done marker if it is valid for this budget (same total_steps, checkpoint present)."""
@@ -440,13 +463,14 @@ class Run:
         return 0 if self.source is None else 1 + self.source.fork_depth
 
     def steps_to_run(self) -> int:
-        """The env steps this run itself trains (a fork: those after its fork point)."""
-        return self.total_steps - self.first_step
+        """The env steps this run itself trains in this invocation (a fork: those after its fork point; a
+        source run to its fork point: those up to it)."""
+        return self.stop_step - self.first_step
 
     def steps_run(self, resuming: bool = False) -> int:
         """Of ``steps_to_run``, those done: logged in metrics.csv, or with ``resuming`` (a run about to be
         continued) those up to its checkpoint, where it resumes -- its newer rows are dropped then."""
-        if self.done():
+        if self.reached():
             return self.steps_to_run()
         ckpt = self.dir / "checkpoint.pt"
         step = (checkpoint_steps(ckpt) if ckpt.is_file() else 0) if resuming else self.logged_step()
@@ -593,16 +617,19 @@ def execute(run: Run, stop: threading.Event, running: dict, finished: dict | Non
     """Run (or continue) one Stage 2 run in a subprocess; write done.json when it finished.
 
     ``finished``: run name -> threading.Event set when that run's execute returned (fork sources)."""
-    if run.done() is not None:
+    if run.reached():
         return Outcome(run, "skipped")
     if stop.is_set():
         return Outcome(run, "interrupted")
+    ckpt = run.dir / "checkpoint.pt"
+    if run.to_fork_point and ckpt.is_file() and checkpoint_steps(ckpt) >= run.warmup_steps:
+        return Outcome(run, "failed", detail=f"its checkpoint is past the warm-up end ({run.warmup_steps}) "
+                                             f"but there is no {run.warmup_checkpoint}: the fork point is lost")
     if run.source is not None and not (run.dir / "checkpoint.pt").is_file():
         waited = wait_for_fork_point(run, stop, finished or {})
         if waited is not None:
             return waited
     run.dir.mkdir(parents=True, exist_ok=True)
-    ckpt = run.dir / "checkpoint.pt"
     start_step = checkpoint_steps(ckpt) if ckpt.is_file() else 0
     if start_step == 0:
         clear_partial(run)
@@ -611,7 +638,7 @@ def execute(run: Run, stop: threading.Event, running: dict, finished: dict | Non
     atomic_write_json(run.dir / "run_info.json", {
         "experiment": run.experiment, "budget": run.budget.name, "task": run.variant.task,
         "variant": run.variant.name, "algo": run.variant.algo, "seed": run.seed, "pipeline": PIPELINE_IN_PROCESS,
-        "overrides": run.trainer_values(), "stage1": str(run.stage1.skills), "command": cmd, "machine": host,
+        "overrides": run.invocation_values(), "stage1": str(run.stage1.skills), "command": cmd, "machine": host,
         **({"fork_from": str(run.fork_point)} if run.source is not None else {})})
     t0 = time.time()
     with open(run.dir / "train.log", "a") as log:
@@ -641,8 +668,12 @@ def execute(run: Run, stop: threading.Event, running: dict, finished: dict | Non
         status = "interrupted" if stop.is_set() else "failed"
         return Outcome(run, status, seconds, f"exit {rc}; see {run.dir / 'train.log'}")
     steps = checkpoint_steps(ckpt) if ckpt.is_file() else -1
-    if steps < run.total_steps:
-        return Outcome(run, "failed", seconds, f"exit 0 but checkpoint at step {steps} < {run.total_steps}")
+    if steps < run.stop_step:
+        return Outcome(run, "failed", seconds, f"exit 0 but checkpoint at step {steps} < {run.stop_step}")
+    if run.to_fork_point:  # unfinished by design: no done.json, so asking for it later continues it
+        if not run.warmup_checkpoint.is_file():
+            return Outcome(run, "failed", seconds, f"exit 0 but no {run.warmup_checkpoint}")
+        return Outcome(run, "done", seconds, "to its fork point")
     attempts = [json.loads(line) for line in (run.dir / "attempts.jsonl").read_text().splitlines() if line.strip()]
     atomic_write_json(run.dir / DONE_NAME, {
         "format": DONE_FORMAT, "total_steps": run.total_steps, "env_steps": steps, "finished": now_iso(),
@@ -677,10 +708,10 @@ def plan_runs(exp: Experiment, budget: Budget, root: Path, seeds: Sequence[int] 
         r = pending.pop()
         if r.variant.fork_from and r.source is None:
             src = by_key.get((r.variant.task, r.variant.fork_from, r.seed))
-            if src is None:  # the source was filtered out: plan it too (it is skipped if done)
+            if src is None:  # the source was filtered out: plan it too, to its fork point only
                 v = next(v for v in exp.variants if (v.task, v.name) == (r.variant.task, r.variant.fork_from))
                 src = by_key[(v.task, v.name, r.seed)] = Run(exp.name, budget, v, r.seed, root, stage1,
-                                                              dict(extra or {}), python)
+                                                              dict(extra or {}), python, to_fork_point=True)
                 pending.append(src)
             r.source = src
     planned = list(by_key.values())
@@ -725,7 +756,7 @@ def _run_all(stage1: Stage1, runs: list[Run], workers: int, progress_interval_s:
     running: dict[str, subprocess.Popen] = {}
     total_steps = sum(r.steps_to_run() for r in runs)
     start_steps = sum(r.steps_run(resuming=True) for r in runs)
-    todo = [r for r in runs if r.done() is None]
+    todo = [r for r in runs if not r.reached()]
     write(f"[{runs[0].experiment} {runs[0].budget.name}] {len(runs)} runs, {len(runs) - len(todo)} already done, "
           f"{len(todo)} to run on {workers} workers; {total_steps} env steps in all")
     t0 = time.time()
@@ -754,7 +785,7 @@ def _run_all(stage1: Stage1, runs: list[Run], workers: int, progress_interval_s:
 
 def progress_line(runs, futures, running, start_steps: int, total_steps: int, t0: float) -> str:
     finished = [f.result() for f in futures if f.done()]
-    done = sum(r.done() is not None for r in runs)
+    done = sum(r.reached() for r in runs)
     failed = sum(o.status == "failed" for o in finished)
     steps = sum(r.steps_run() for r in runs)
     elapsed = time.time() - t0
@@ -773,8 +804,10 @@ def status_table(runs: list[Run]) -> str:
             state, steps, wall = "done", d["env_steps"], fmt_time(d["wall_seconds"])
         else:
             state = "partial" if (r.dir / "checkpoint.pt").is_file() else ("started" if r.dir.exists() else "todo")
+            if r.reached():  # a source asked for only as one: at its fork point, as far as it goes here
+                state = "forkpoint"
             steps, wall = r.logged_step(), "-"
-        lines.append(f"{r.name:<36} {state:<9} {f'{steps}/{r.total_steps}':>17} {wall:>9}")
+        lines.append(f"{r.name:<36} {state:<9} {f'{steps}/{r.stop_step}':>17} {wall:>9}")
     return "\n".join(lines)
 
 
@@ -805,7 +838,8 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--budget", default="pilot", help="a budget of the experiment's budgets (default pilot)")
         p.add_argument("--seeds", type=int, nargs="+", help="seeds (default: the experiment's)")
         p.add_argument("--tasks", nargs="+", help="only these tasks")
-        p.add_argument("--variants", nargs="+", help="only these variants (for main: algorithm names)")
+        p.add_argument("--variants", nargs="+", help="only these variants (for main: algorithm names); the source of a fork named here "
+                                                  "but not itself named runs to its fork point only")
         p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
                        help="extra trainer override for every run (e.g. for smoke tests)")
         p.add_argument("--root", default=str(DEFAULT_RUNS_ROOT), help="runs root (default runs/experiments)")

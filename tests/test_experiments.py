@@ -598,10 +598,54 @@ def test_fork_variants_start_at_their_sources_warmup_checkpoint(tiny):
         f.write_text(yaml.safe_dump(dict(TINY, variants=variants)))
         with pytest.raises(experiments.DefinitionError, match=match):
             experiments.load_experiment(str(f))
-    # progress counts a fork's own steps only: those after its fork point
-    assert (runs[0].steps_to_run(), runs[1].steps_to_run()) == (300, 200) and runs[1].steps_run() == 200
+    # progress counts a fork's own steps only: those after its fork point; the source, asked for only as
+    # one, those up to it
+    assert (runs[0].steps_to_run(), runs[1].steps_to_run()) == (100, 200) and runs[1].steps_run() == 200
     for name in ("fork", "paired"):  # the shipped fork experiments load
         assert any(v.fork_from for v in experiments.load_experiment(name).variants)
+
+
+def test_a_source_asked_for_only_through_its_fork_stops_at_the_fork_point_and_continues_later(tiny):
+    """``--variants FORK``: the source runs to its warm-up checkpoint and no further (no done.json, so it is
+    unfinished), a second invocation does not run it again, and asking for the source itself continues it
+    to the budget's end: then it is the run made in one go (the fixture's skill_critic, same seed)."""
+    import csv
+
+    variants = [{"name": "sc_src", "task": "diagonal_maze", "algo": "skill_critic",
+                 "set": {"warmup_checkpoint": True}},
+                {"name": "sp_fork", "task": "diagonal_maze", "algo": "spirl", "fork_from": "sc_src"}]
+    f = tiny["tmp"] / "tiny_forkpoint.yaml"
+    f.write_text(yaml.safe_dump(dict(TINY, name="tinyforkpoint", variants=variants)))
+    exp = experiments.load_experiment(str(f))
+    _, runs = experiments.plan_runs(exp, exp.budget("tiny"), tiny["root"], variants=["sp_fork"])
+    src, fork = runs
+    assert src.to_fork_point and not fork.to_fork_point and src.stop_step == 100 and fork.stop_step == 300
+    assert "total_steps=100" in " ".join(src.command()) and "total_steps=300" in " ".join(fork.command())
+    argv = ["run", str(f), *tiny["base"], "--workers", "2"]
+    assert experiments.main([*argv, "--variants", "sp_fork"]) == 0
+    assert experiments.checkpoint_steps(src.dir / "checkpoint.pt") == 100 and src.warmup_checkpoint.is_file()
+    assert last_step(src.dir) == 100 and not (src.dir / "done.json").exists() and src.done() is None
+    assert src.reached() and (fork.dir / "done.json").is_file() and last_step(fork.dir) == 300
+    assert "forkpoint" in experiments.status_table(runs)
+    assert experiments.main([*argv, "--variants", "sp_fork"]) == 0  # nothing left to run
+    assert len(attempts(src.dir)) == 1 and len(attempts(fork.dir)) == 1
+    # the source asked for itself: continued from its fork point to the end, the straight run bit for bit
+    assert experiments.main([*argv, "--variants", "sc_src"]) == 0
+    assert [a["start"] for a in attempts(src.dir)] == [0, 100] and (src.dir / "done.json").is_file()
+
+    def rows(run_dir):  # less the evaluation each attempt ends with (at 100 here, at 200 in the fixture's run)
+        with open(run_dir / "metrics.csv") as fh:
+            kept = [{k: v for k, v in r.items() if v != "" and not k.startswith(("wall", "rate/"))}
+                    for r in csv.DictReader(fh)]
+        return [r for r in kept if not (r["step"] in ("100", "200") and all(k.startswith("eval/") for k in r
+                                                                              if k != "step"))]
+    assert rows(src.dir) == rows(tiny["runs"]["skill_critic"]) and any("ll/q" in r for r in rows(src.dir))
+    # a source whose checkpoint went past its warm-up without keeping the fork point cannot give one
+    lost = experiments.plan_runs(exp, exp.budget("tiny"), tiny["root"] / "lost", variants=["sp_fork"])[1][0]
+    lost.dir.mkdir(parents=True)
+    shutil.copyfile(src.dir / "checkpoint.pt", lost.dir / "checkpoint.pt")
+    out = experiments.execute(lost, experiments.threading.Event(), {})
+    assert out.status == "failed" and "fork point is lost" in out.detail
 
 
 def test_a_fork_that_extends_the_warm_up_is_a_source_for_its_own_forks(tiny):
@@ -624,10 +668,12 @@ def test_a_fork_that_extends_the_warm_up_is_a_source_for_its_own_forks(tiny):
     exp = experiments.load_experiment(str(f))
     _, runs = experiments.plan_runs(exp, exp.budget("tiny"), tiny["root"], variants=["sp_ext"])
     assert [r.variant.name for r in runs] == ["sc_src", "sc_ext", "sp_ext"]  # both sources planned, in order
-    assert [(r.first_step, r.steps_to_run()) for r in runs] == [(0, 300), (100, 200), (200, 100)]
+    # sources not asked for run to their fork points only: sc_src to 100, sc_ext's warm-up to 200
+    assert [(r.first_step, r.steps_to_run()) for r in runs] == [(0, 100), (100, 100), (200, 100)]
+    assert [r.to_fork_point for r in runs] == [True, True, False]
     assert runs[2].command()[-1] == str(runs[1].dir / "checkpoint_warmup.pt")
     assert experiments.main(["run", str(f), *tiny["base"], "--workers", "2",
-                             "--variants", "sp_ext", "sc_200", "sp"]) == 0
+                             "--variants", "sc_src", "sc_ext", "sp_ext", "sc_200", "sp"]) == 0
     exp_dir = runs[0].dir.parent
 
     def rows(name, after=-1):
