@@ -405,8 +405,9 @@ class Run:
 
     @property
     def stop_step(self) -> int:
-        """The env step this invocation trains to: the warm-up end for a source run to its fork point."""
-        return self.warmup_steps if self.to_fork_point else self.total_steps
+        """The env step this invocation trains to: the warm-up end for a source run to its fork point
+        (never past the run's own total_steps)."""
+        return min(self.warmup_steps, self.total_steps) if self.to_fork_point else self.total_steps
 
     @property
     def warmup_checkpoint(self) -> Path:

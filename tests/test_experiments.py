@@ -621,6 +621,9 @@ def test_a_source_asked_for_only_through_its_fork_stops_at_the_fork_point_and_co
     src, fork = runs
     assert src.to_fork_point and not fork.to_fork_point and src.stop_step == 100 and fork.stop_step == 300
     assert "total_steps=100" in " ".join(src.command()) and "total_steps=300" in " ".join(fork.command())
+    short = experiments.plan_runs(exp, exp.budget("tiny"), tiny["root"], variants=["sp_fork"],
+                                  extra={"total_steps": 60})[1][0]
+    assert short.to_fork_point and short.stop_step == 60  # never past the source's own total_steps
     argv = ["run", str(f), *tiny["base"], "--workers", "2"]
     assert experiments.main([*argv, "--variants", "sp_fork"]) == 0
     assert experiments.checkpoint_steps(src.dir / "checkpoint.pt") == 100 and src.warmup_checkpoint.is_file()
