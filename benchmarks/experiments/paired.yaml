@@ -83,11 +83,11 @@ variants:
      set: {hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
   # ... with the paper's 1M + 1M schedule: the warm-up of skill_critic_refobs (500k) extended to 1M (a fork that
   # continues it with the longer hl_warmup_steps: bit for bit the run with a 1M warm-up from step 0), then 1M
-  # joint steps; SPiRL continues that 1M warm-up (a fork of the fork). For the seeds whose 500k warm-up found no
-  # route (1-4 on the archived Intel build):
+  # joint steps; SPiRL continues that 1M warm-up (a fork of the fork). skill_critic_refobs, left out of --variants,
+  # runs to its 500k fork point only:
   #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --seeds 1 4 --variants skill_critic_refobs_w1m spirl_refobs_w1m --stage1-skills benchmarks/results/stage1-medium-4bcfd96f/skills.pt --workers 4
-  # Result (BENCHMARKS.md, "Results: the reference settings with the paper's 1M + 1M"): seed 1, Skill-Critic 972 against
-  # SPiRL's 0 (20 of 20 episodes at the goal); seeds 2, 3 and 4, 0 against 0.
+  # Result (BENCHMARKS.md, "Results: the reference settings with the paper's 1M + 1M"): seeds 0 and 1, Skill-Critic
+  # 886 and 972 against SPiRL's 0 (20 of 20 episodes at the goal); seeds 2, 3 and 4, 0 against 0.
   - {name: skill_critic_refobs_w1m, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs,
      set: {warmup_checkpoint: true, hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior,
            hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
