@@ -839,8 +839,9 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--budget", default="pilot", help="a budget of the experiment's budgets (default pilot)")
         p.add_argument("--seeds", type=int, nargs="+", help="seeds (default: the experiment's)")
         p.add_argument("--tasks", nargs="+", help="only these tasks")
-        p.add_argument("--variants", nargs="+", help="only these variants (for main: algorithm names); the source of a fork named here "
-                                                  "but not itself named runs to its fork point only")
+        p.add_argument("--variants", nargs="+",
+                       help="only these variants (for main: algorithm names); the source of a fork named here, "
+                            "if not named itself, runs to its fork point only")
         p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
                        help="extra trainer override for every run (e.g. for smoke tests)")
         p.add_argument("--root", default=str(DEFAULT_RUNS_ROOT), help="runs root (default runs/experiments)")

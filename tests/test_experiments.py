@@ -12,6 +12,7 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import h5py
@@ -647,7 +648,7 @@ def test_a_source_asked_for_only_through_its_fork_stops_at_the_fork_point_and_co
     lost = experiments.plan_runs(exp, exp.budget("tiny"), tiny["root"] / "lost", variants=["sp_fork"])[1][0]
     lost.dir.mkdir(parents=True)
     shutil.copyfile(src.dir / "checkpoint.pt", lost.dir / "checkpoint.pt")
-    out = experiments.execute(lost, experiments.threading.Event(), {})
+    out = experiments.execute(lost, threading.Event(), {})
     assert out.status == "failed" and "fork point is lost" in out.detail
 
 
