@@ -626,7 +626,7 @@ def execute(run: Run, stop: threading.Event, running: dict, finished: dict | Non
     if run.to_fork_point and ckpt.is_file() and checkpoint_steps(ckpt) >= run.warmup_steps:
         return Outcome(run, "failed", detail=f"its checkpoint is past the warm-up end ({run.warmup_steps}) "
                                              f"but there is no {run.warmup_checkpoint}: the fork point is lost")
-    if run.source is not None and not (run.dir / "checkpoint.pt").is_file():
+    if run.source is not None and not ckpt.is_file():
         waited = wait_for_fork_point(run, stop, finished or {})
         if waited is not None:
             return waited
@@ -805,7 +805,7 @@ def status_table(runs: list[Run]) -> str:
             state, steps, wall = "done", d["env_steps"], fmt_time(d["wall_seconds"])
         else:
             state = "partial" if (r.dir / "checkpoint.pt").is_file() else ("started" if r.dir.exists() else "todo")
-            if r.reached():  # a source asked for only as one: at its fork point, as far as it goes here
+            if r.reached():  # not done, yet nothing to do: a source asked for only as one, at its fork point
                 state = "forkpoint"
             steps, wall = r.logged_step(), "-"
         lines.append(f"{r.name:<36} {state:<9} {f'{steps}/{r.stop_step}':>17} {wall:>9}")

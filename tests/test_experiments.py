@@ -56,6 +56,15 @@ def last_step(run_dir: Path) -> int:
     return experiments.last_csv_step(run_dir / "metrics.csv")
 
 
+def metric_rows(run_dir: Path, after: int = -1) -> list[dict]:
+    """The rows of a run's metrics.csv after step ``after``: every filled value but the clock's and the rates"""
+    import csv
+
+    with open(run_dir / "metrics.csv") as fh:
+        return [{k: v for k, v in r.items() if v != "" and not k.startswith(("wall", "rate/"))}
+                for r in csv.DictReader(fh) if int(float(r["step"])) > after]
+
+
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     """The tiny experiment, run once at total_steps=200 and then continued to the budget's 300."""
@@ -572,13 +581,11 @@ def test_fork_variants_start_at_their_sources_warmup_checkpoint(tiny):
                              "--variants", "sc_fork", "sp_fork", "sp"]) == 0
     import csv
 
-    def rows(run_dir, after=100):  # every value of the rows after the fork but the clock's (the fork's
-        with open(run_dir / "metrics.csv") as fh:  # header is its source's: blank LL columns)
-            return [{k: v for k, v in r.items() if v != "" and not k.startswith(("wall", "rate/"))}
-                    for r in csv.DictReader(fh) if int(float(r["step"])) > after]
-    # SPiRL continuing Skill-Critic's warm-up is the SPiRL run from step 0 (experiment "paired")
+    # SPiRL continuing Skill-Critic's warm-up is the SPiRL run from step 0 (experiment "paired"), in every
+    # value after the fork (the fork's header is its source's: blank LL columns)
     sp_dir = runs[0].dir.parent
-    assert rows(sp_dir / "sp_fork_s0") == rows(sp_dir / "sp_s0") and rows(sp_dir / "sp_s0")
+    assert metric_rows(sp_dir / "sp_fork_s0", 100) == metric_rows(sp_dir / "sp_s0", 100)
+    assert metric_rows(sp_dir / "sp_s0", 100)
     src_dir, fork_dir = runs[0].dir, runs[1].dir
     assert (src_dir / "checkpoint_warmup.pt").is_file() and (fork_dir / "done.json").is_file()
     assert "forked from" in (fork_dir / "train.log").read_text()
@@ -610,8 +617,6 @@ def test_a_source_asked_for_only_through_its_fork_stops_at_the_fork_point_and_co
     """``--variants FORK``: the source runs to its warm-up checkpoint and no further (no done.json, so it is
     unfinished), a second invocation does not run it again, and asking for the source itself continues it
     to the budget's end: then it is the run made in one go (the fixture's skill_critic, same seed)."""
-    import csv
-
     variants = [{"name": "sc_src", "task": "diagonal_maze", "algo": "skill_critic",
                  "set": {"warmup_checkpoint": True}},
                 {"name": "sp_fork", "task": "diagonal_maze", "algo": "spirl", "fork_from": "sc_src"}]
@@ -638,11 +643,8 @@ def test_a_source_asked_for_only_through_its_fork_stops_at_the_fork_point_and_co
     assert [a["start"] for a in attempts(src.dir)] == [0, 100] and (src.dir / "done.json").is_file()
 
     def rows(run_dir):  # less the evaluation each attempt ends with (at 100 here, at 200 in the fixture's run)
-        with open(run_dir / "metrics.csv") as fh:
-            kept = [{k: v for k, v in r.items() if v != "" and not k.startswith(("wall", "rate/"))}
-                    for r in csv.DictReader(fh)]
-        return [r for r in kept if not (r["step"] in ("100", "200") and all(k.startswith("eval/") for k in r
-                                                                              if k != "step"))]
+        return [r for r in metric_rows(run_dir)
+                if not (r["step"] in ("100", "200") and all(k.startswith("eval/") for k in r if k != "step"))]
     assert rows(src.dir) == rows(tiny["runs"]["skill_critic"]) and any("ll/q" in r for r in rows(src.dir))
     # a source whose checkpoint went past its warm-up without keeping the fork point cannot give one
     lost = experiments.plan_runs(exp, exp.budget("tiny"), tiny["root"] / "lost", variants=["sp_fork"])[1][0]
@@ -656,8 +658,6 @@ def test_a_fork_that_extends_the_warm_up_is_a_source_for_its_own_forks(tiny):
     """The paper's 1M + 1M on a 500k warm-up already run: a skill_critic fork with a longer hl_warmup_steps
     continues its source's warm-up (train_main --fork-from) and is exactly the run with that warm-up from
     step 0; SPiRL forks from its warm-up checkpoint in turn (a fork of a fork)."""
-    import csv
-
     longer = {"hl_warmup_steps": 200, "warmup_checkpoint": True}
     variants = [
         {"name": "sc_src", "task": "diagonal_maze", "algo": "skill_critic", "set": {"warmup_checkpoint": True}},
@@ -681,9 +681,7 @@ def test_a_fork_that_extends_the_warm_up_is_a_source_for_its_own_forks(tiny):
     exp_dir = runs[0].dir.parent
 
     def rows(name, after=-1):
-        with open(exp_dir / f"{name}_s0" / "metrics.csv") as fh:
-            return [{k: v for k, v in r.items() if v != "" and not k.startswith(("wall", "rate/"))}
-                    for r in csv.DictReader(fh) if int(float(r["step"])) > after]
+        return metric_rows(exp_dir / f"{name}_s0", after)
     assert rows("sc_ext") == rows("sc_200") and any("ll/q" in r for r in rows("sc_ext"))
     assert rows("sp_ext", 200) == rows("sp", 200) and rows("sp", 200)
     assert "warm-up extended to 200" in (exp_dir / "sc_ext_s0" / "train.log").read_text()
