@@ -133,3 +133,83 @@ def test_eval_skills_command(tmp_path, capsys):
     # a missing checkpoint is a clear error, not a traceback
     assert eval_main(["--checkpoint", str(tmp_path / "nope.pt")]) == 2
     assert "checkpoint not found" in capsys.readouterr().err
+
+
+ROOM = """\
+; a small open room: the goal cell is next to the start cell (1 m, the goal radius)
+######
+#SG..#
+#....#
+######
+"""
+
+
+def test_eval_skills_task_rollouts_start_at_the_task_start_and_count_the_goal(tmp_path, capsys):
+    """--task: every episode starts at the task's start; the goal metrics agree with the recorded paths."""
+    import json
+
+    import numpy as np
+
+    from skill_critic_ros.tools.eval_skills import main as eval_main
+    from skill_critic_ros.tools.eval_skills import rollouts, task_episodes
+
+    data = _maze_dataset(tmp_path / "demos.h5")
+    assert main(["--set", f"dataset={data}", "--set", f"output_dir={tmp_path / 'run'}", "--set", "epochs=1",
+                 "--set", "steps_per_epoch=3", "--set", "batch_size=16", "--set", "progress=false"]) == 0
+    capsys.readouterr()
+    room = tmp_path / "room.txt"
+    room.write_text(ROOM)
+    model, _ = load_skill_checkpoint(tmp_path / "run" / "skills.pt")
+    env = make_env(str(room))
+    start, goal, radius, noise = env.layout.cell_to_xy(env.layout.start), env.goal_xy, env.goal_radius, env.start_noise
+    env.close()
+    reached_any = 0
+    for policy in ("prior", "unit", "random"):
+        stats = rollouts(policy, model, task_episodes(str(room), 4, 150, seed=7), 150, seed=7, contact_margin=0.02)
+        again = rollouts(policy, model, task_episodes(str(room), 4, 150, seed=7), 150, seed=7, contact_margin=0.02)
+        assert len(stats) == 4
+        for s, t in zip(stats, again):  # seeded: the same episodes twice
+            assert np.array_equal(s.path, t.path) and s.ret == t.ret
+        starts = np.stack([s.path[0] for s in stats])
+        assert np.all(np.abs(starts - start) <= noise + 1e-6), starts
+        assert len({tuple(p) for p in starts}) == 4  # one env seed per episode: different start noise
+        for s in stats:
+            dist = np.hypot(*(s.path.astype(float) - goal).T)
+            at_goal = np.flatnonzero(dist[1:] <= radius)  # path[0] is the reset, before step 0
+            assert s.min_goal_distance == pytest.approx(dist.min(), abs=1e-4)
+            assert s.ret == len(at_goal)  # sparse reward: +1 per step ending within the radius
+            assert s.reached_goal == (len(at_goal) > 0)
+            assert s.first_goal_step == (int(at_goal[0]) if len(at_goal) else -1)
+            reached_any += s.reached_goal
+    assert reached_any > 0  # the goal branch was exercised
+    rc = eval_main(["--checkpoint", str(tmp_path / "run" / "skills.pt"), "--episodes", "3", "--episode-steps",
+                    "150", "--task", str(room), "--out", str(tmp_path / "eval"), "--set", "plot_episodes=2"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert f"3 episodes of {room} from its start" in out and "closest" in out
+    report = json.load(open(tmp_path / "eval" / "eval.json"))
+    assert report["task"] == str(room) and report["episode_seeds"] == [12345, 12346, 12347]
+    for s in report["rollouts"].values():
+        assert s["episodes_at_goal"] == sum(f >= 0 for f in s["first_goal_step_per_episode"])
+        assert s["goal_reached"] == pytest.approx(s["episodes_at_goal"] / 3)
+        share = np.array(s["visit_share"])
+        assert share.shape == (4, 6) and share[1, 1] == pytest.approx(1.0)  # every episode starts in S
+        assert share[0].sum() == 0 and share[:, 0].sum() == 0  # walls are never entered
+        assert share.max() <= 1.0 + 1e-9 and share.sum() > 1.0  # episodes move on from the start cell
+        # grid steps from the goal cell (1, 2): start cell 1, the goal cell 0 once entered
+        steps = s["closest_route_steps_per_episode"]
+        assert all(0 <= x <= 1 for x in steps) and (min(steps) == 0) == (share[1, 2] > 0)
+    for name in ("trajectories_prior.png", "trajectories_unit.png", "trajectories_random.png", "visits.png",
+                 "progress.png"):
+        assert (tmp_path / "eval" / name).stat().st_size > 1000
+    # rollouts only: with a task the dataset is not needed; without one it is (the layouts to avoid)
+    data.unlink()
+    rc = eval_main(["--checkpoint", str(tmp_path / "run" / "skills.pt"), "--episodes", "1", "--episode-steps",
+                    "20", "--task", str(room), "--out", str(tmp_path / "eval2"), "--set", "reconstruction=false"])
+    assert rc == 0 and "not evaluated" in capsys.readouterr().out
+    assert json.load(open(tmp_path / "eval2" / "eval.json"))["reconstruction"] is None
+    assert eval_main(["--checkpoint", str(tmp_path / "run" / "skills.pt"), "--set", "reconstruction=false"]) == 2
+    assert "eval_skills.dataset" in capsys.readouterr().err
+    # an unknown task is a parameter error naming it, before any rollout
+    assert eval_main(["--checkpoint", str(tmp_path / "run" / "skills.pt"), "--task", "no_such_task"]) == 2
+    assert "eval_skills.task" in capsys.readouterr().err

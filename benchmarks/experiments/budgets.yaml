@@ -80,3 +80,20 @@ full:
     checkpoint_interval: 50000
     log_interval: 5000
     progress_interval_s: 120.0
+xlong_data85k:
+  # xlong's schedule on a Stage 1 with the paper's 85,000 demonstrations and medium's gradient steps
+  # (10 x 10,368 = 103,680, about half an epoch of this data; 10 full epochs would take ~11 h here): the
+  # skill prior then reaches the Diagonal Maze's goal from the start in 4.85 % of episodes, 10x the medium
+  # build's 0.50 % (BENCHMARKS.md, "Results: a Stage 1 with the paper's 85k demonstrations"). Archived build:
+  # --stage1-skills benchmarks/results/stage1-data85k-f16cb97d/skills.pt (collection ~21 min with 2 workers).
+  collect_demos: {num_trajectories: 85000, seed: 0, workers: 2}
+  pretrain: {epochs: 10, steps_per_epoch: 10368, seed: 0, num_threads: 2}
+  trainer:
+    total_steps: 1000000
+    hl_warmup_steps: 500000
+    learning_starts: 5000
+    eval_interval: 25000
+    eval_episodes: 4
+    checkpoint_interval: 25000
+    log_interval: 2500
+    progress_interval_s: 60.0
