@@ -19,6 +19,7 @@ descriptions and ranges: ``skill_critic_ros.core.algo.TRAINER_SCHEMA`` (``--help
 """
 from __future__ import annotations
 
+import signal
 import sys
 
 from skill_critic_ros.config import ParamError, parse_ros_args
@@ -70,6 +71,10 @@ def main(argv: list[str] | None = None) -> int:
     from skill_critic_ros.core.algo import AlgoConfig
     from skill_critic_ros.core.io import CheckpointError
     from skill_critic_ros.core.runner import CHECKPOINT_NAME, fork_run, run_training
+
+    # A process started in the background by a non-interactive shell (`cmd &`, nohup) inherits SIGINT
+    # ignored, and Python keeps it so: Ctrl-C and the harness's SIGINT would not stop the run. Take it.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
     try:
         cfg = AlgoConfig.resolve(files, overrides)

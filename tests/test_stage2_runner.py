@@ -104,6 +104,43 @@ def test_train_main_runs_a_maze_task_from_the_yaml(tmp_path, capsys):
     assert "trainer.qa_target" in capsys.readouterr().err
 
 
+def test_train_main_stops_on_sigint_even_when_started_with_sigint_ignored(tmp_path):
+    """A background job of a non-interactive shell inherits SIGINT ignored; train_main still stops on it."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from sim_bridge.registry import make_env
+
+    spec = make_env("diagonal_maze").spec
+    ckpt = tmp_path / "skills.pt"
+    save_skill_checkpoint(ckpt, tiny_skill_model(spec, H=H), {"env_spec": spec.to_dict()})
+    cmd = [sys.executable, "-m", "skill_critic_ros.train_main", "--params-file", "params/tasks/diagonal_maze.yaml",
+           "--set", f"skill_checkpoint={ckpt}", "--set", f"run_dir={tmp_path}/run", "--set", "total_steps=10000000",
+           "--set", "max_episode_steps=30", "--set", "hl_warmup_steps=20", "--set", "learning_starts=10",
+           "--set", "batch_size_hl=8", "--set", "batch_size_ll=8", "--set", "critic_hidden=[16, 16]",
+           "--set", "eval_episodes=1", "--set", "tensorboard=false", "--set", "progress_interval_s=0"]
+    proc = subprocess.Popen(cmd, cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        deadline = time.monotonic() + 120
+        for line in proc.stdout:  # training has started once the runner says so
+            if "starting" in line or time.monotonic() > deadline:
+                break
+        os.kill(proc.pid, signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, out
+    assert "interrupted" in out
+
+
 def test_config_rejects_bad_hidden_sizes():
     with pytest.raises(ValueError, match="trainer.critic_hidden"):
         dataclasses.replace(tiny_cfg(), critic_hidden=[0])
