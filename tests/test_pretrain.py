@@ -213,3 +213,5 @@ def test_eval_skills_task_rollouts_start_at_the_task_start_and_count_the_goal(tm
     # an unknown task is a parameter error naming it, before any rollout
     assert eval_main(["--checkpoint", str(tmp_path / "run" / "skills.pt"), "--task", "no_such_task"]) == 2
     assert "eval_skills.task" in capsys.readouterr().err
+    assert eval_main(["--checkpoint", str(tmp_path / "run" / "skills.pt"), "--task", "random_maze"]) == 2
+    assert "one maze layout" in capsys.readouterr().err

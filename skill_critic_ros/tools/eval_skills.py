@@ -131,7 +131,10 @@ def random_maze_episodes(layout_seeds: list[int], episode_steps: int, seed: int,
 
 def task_episodes(task: str, episodes: int, episode_steps: int, seed: int):
     """Factory of fresh envs for ``episodes`` episodes of ``task`` from its start, env seeds seed+i."""
-    from sim_bridge.registry import make_env
+    from sim_bridge.registry import GYM_PREFIX, RANDOM_MAZE, make_env
+
+    if task == RANDOM_MAZE or task.startswith(GYM_PREFIX):  # the plots and visit shares need one layout
+        raise ValueError("not a task with one maze layout (give '' for unseen random mazes)")
 
     def make():
         envs = [make_env(task, max_episode_steps=episode_steps, seed=seed + i) for i in range(episodes)]
@@ -378,7 +381,7 @@ def evaluate_checkpoint(params: dict) -> dict:
     if task:  # checked first: a bad task fails before any other work
         try:
             make_episodes = task_episodes(task, params["episodes"], steps, params["seed"])
-        except (KeyError, FileNotFoundError, TypeError) as e:
+        except (KeyError, FileNotFoundError, TypeError, ValueError) as e:
             raise config.ParamError(f"parameter '{NODE_NAME}.task' = {task!r}: {e}") from None
     ds_path = params["dataset"] or meta.get("dataset", "")
     rec, dataset = None, None
