@@ -56,6 +56,15 @@ def _maze_dataset(path: Path) -> Path:
     return write_dataset(path, eps, meta)
 
 
+def _tiny_checkpoint(tmp_path: Path, capsys) -> Path:
+    """Pretrain 3 steps on _maze_dataset into tmp_path/run/skills.pt; returns the dataset's path."""
+    data = _maze_dataset(tmp_path / "demos.h5")
+    assert main(["--set", f"dataset={data}", "--set", f"output_dir={tmp_path / 'run'}", "--set", "epochs=1",
+                 "--set", "steps_per_epoch=3", "--set", "batch_size=16", "--set", "progress=false"]) == 0
+    capsys.readouterr()
+    return data
+
+
 def test_cli_with_params_file_and_set(tmp_path):
     data = _maze_dataset(tmp_path / "demos.h5")
     pfile = tmp_path / "task.yaml"
@@ -111,10 +120,7 @@ def test_eval_skills_command(tmp_path, capsys):
 
     from skill_critic_ros.tools.eval_skills import main as eval_main
 
-    data = _maze_dataset(tmp_path / "demos.h5")
-    assert main(["--set", f"dataset={data}", "--set", f"output_dir={tmp_path / 'run'}", "--set", "epochs=1",
-                 "--set", "steps_per_epoch=3", "--set", "batch_size=16", "--set", "progress=false"]) == 0
-    capsys.readouterr()
+    data = _tiny_checkpoint(tmp_path, capsys)
     rc = eval_main(["--checkpoint", str(tmp_path / "run" / "skills.pt"), "--episodes", "2", "--episode-steps", "30",
                     "--out", str(tmp_path / "eval"), "--set", "plot_episodes=1"])
     out = capsys.readouterr().out
@@ -153,10 +159,7 @@ def test_eval_skills_task_rollouts_start_at_the_task_start_and_count_the_goal(tm
     from skill_critic_ros.tools.eval_skills import main as eval_main
     from skill_critic_ros.tools.eval_skills import rollouts, task_episodes
 
-    data = _maze_dataset(tmp_path / "demos.h5")
-    assert main(["--set", f"dataset={data}", "--set", f"output_dir={tmp_path / 'run'}", "--set", "epochs=1",
-                 "--set", "steps_per_epoch=3", "--set", "batch_size=16", "--set", "progress=false"]) == 0
-    capsys.readouterr()
+    data = _tiny_checkpoint(tmp_path, capsys)
     room = tmp_path / "room.txt"
     room.write_text(ROOM)
     model, _ = load_skill_checkpoint(tmp_path / "run" / "skills.pt")

@@ -85,18 +85,25 @@ def test_resume_refuses_another_configuration_or_environment(tmp_path):
                      eval_env=ToyPointEnv(30), skill_model=sm, write=lambda s: None)
 
 
-def test_train_main_runs_a_maze_task_from_the_yaml(tmp_path, capsys):
+def _maze_task_args(tmp_path, total_steps: int) -> list[str]:
+    """train_main arguments for a tiny Skill-Critic run on diagonal_maze (a tiny skill checkpoint, small
+    nets and batches, 30-step episodes); callers add run_dir and their own settings."""
     from sim_bridge.registry import make_env
-    from skill_critic_ros.train_main import main
 
     spec = make_env("diagonal_maze").spec
     ckpt = tmp_path / "skills.pt"
     save_skill_checkpoint(ckpt, tiny_skill_model(spec, H=H), {"env_spec": spec.to_dict()})
-    args = ["--params-file", "params/tasks/diagonal_maze.yaml", "--set", f"skill_checkpoint={ckpt}",
-            "--set", f"run_dir={tmp_path}/{{algo}}", "--set", "total_steps=60", "--set", "max_episode_steps=30",
-            "--set", "hl_warmup_steps=20", "--set", "learning_starts=10", "--set", "batch_size_hl=8",
-            "--set", "batch_size_ll=8", "--set", "critic_hidden=[16, 16]", "--set", "eval_episodes=1",
-            "--set", "tensorboard=false", "--set", "progress_interval_s=0"]
+    return ["--params-file", "params/tasks/diagonal_maze.yaml", "--set", f"skill_checkpoint={ckpt}",
+            "--set", f"total_steps={total_steps}", "--set", "max_episode_steps=30", "--set", "hl_warmup_steps=20",
+            "--set", "learning_starts=10", "--set", "batch_size_hl=8", "--set", "batch_size_ll=8",
+            "--set", "critic_hidden=[16, 16]", "--set", "eval_episodes=1", "--set", "tensorboard=false",
+            "--set", "progress_interval_s=0"]
+
+
+def test_train_main_runs_a_maze_task_from_the_yaml(tmp_path, capsys):
+    from skill_critic_ros.train_main import main
+
+    args = _maze_task_args(tmp_path, total_steps=60) + ["--set", f"run_dir={tmp_path}/{{algo}}"]
     assert main(args) == 0
     assert (tmp_path / "skill_critic" / "checkpoint.pt").is_file()
     assert "env_steps=60" in capsys.readouterr().out
@@ -113,16 +120,8 @@ def test_train_main_stops_on_sigint_even_when_started_with_sigint_ignored(tmp_pa
     import time
     from pathlib import Path
 
-    from sim_bridge.registry import make_env
-
-    spec = make_env("diagonal_maze").spec
-    ckpt = tmp_path / "skills.pt"
-    save_skill_checkpoint(ckpt, tiny_skill_model(spec, H=H), {"env_spec": spec.to_dict()})
-    cmd = [sys.executable, "-m", "skill_critic_ros.train_main", "--params-file", "params/tasks/diagonal_maze.yaml",
-           "--set", f"skill_checkpoint={ckpt}", "--set", f"run_dir={tmp_path}/run", "--set", "total_steps=10000000",
-           "--set", "max_episode_steps=30", "--set", "hl_warmup_steps=20", "--set", "learning_starts=10",
-           "--set", "batch_size_hl=8", "--set", "batch_size_ll=8", "--set", "critic_hidden=[16, 16]",
-           "--set", "eval_episodes=1", "--set", "tensorboard=false", "--set", "progress_interval_s=0"]
+    cmd = [sys.executable, "-m", "skill_critic_ros.train_main", *_maze_task_args(tmp_path, total_steps=10_000_000),
+           "--set", f"run_dir={tmp_path}/run"]
     proc = subprocess.Popen(cmd, cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
@@ -360,17 +359,10 @@ def test_an_extended_warmup_is_the_run_with_the_longer_warmup_from_step_0(tmp_pa
 def test_train_main_fork_from_starts_at_the_source_then_resumes_its_own_checkpoint(tmp_path, capsys):
     import csv as _csv
 
-    from sim_bridge.registry import make_env
     from skill_critic_ros.train_main import main
 
-    spec = make_env("diagonal_maze").spec
-    ckpt = tmp_path / "skills.pt"
-    save_skill_checkpoint(ckpt, tiny_skill_model(spec, H=H), {"env_spec": spec.to_dict()})
-    args = ["--params-file", "params/tasks/diagonal_maze.yaml", "--set", f"skill_checkpoint={ckpt}",
-            "--set", "total_steps=60", "--set", "max_episode_steps=30", "--set", "hl_warmup_steps=20",
-            "--set", "policy_sync_interval=10", "--set", "learning_starts=10", "--set", "batch_size_hl=8", "--set", "batch_size_ll=8",
-            "--set", "critic_hidden=[16, 16]", "--set", "eval_episodes=1", "--set", "log_interval=10",
-            "--set", "tensorboard=false", "--set", "progress_interval_s=0", "--set", "resume=true"]
+    args = _maze_task_args(tmp_path, total_steps=60) + [
+        "--set", "policy_sync_interval=10", "--set", "log_interval=10", "--set", "resume=true"]
     assert main(args + ["--set", f"run_dir={tmp_path}/src", "--set", "warmup_checkpoint=true"]) == 0
     warm = tmp_path / "src" / "checkpoint_warmup.pt"
     fork_args = args + ["--set", f"run_dir={tmp_path}/fork", "--set", "delta_a=2.0", "--fork-from", str(warm)]

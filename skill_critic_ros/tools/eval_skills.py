@@ -101,17 +101,21 @@ def heldout_reconstruction(model: SkillModel, dataset, episodes, max_windows: in
 # ----------------------------------------------------------------------------------------------------
 @dataclass
 class EpisodeStats:
-    cells: int
     contact_fraction: float
     mean_speed: float
     reached_goal: bool
     ret: float                    # sum of the env's rewards (sparse: steps within the goal radius)
     first_goal_step: int          # first step (0-based) ending within the goal radius; -1 = never
     min_goal_distance: float      # closest distance to the goal centre over the episode (m)
+    visited: frozenset = field(repr=False)  # grid cells entered
     path: np.ndarray = field(repr=False)  # (T+1, 2) positions
     layout: object = field(repr=False, default=None)
     layout_seed: int = -1
-    visited: frozenset = field(repr=False, default=frozenset())  # grid cells entered
+
+    @property
+    def cells(self) -> int:
+        """Distinct grid cells visited."""
+        return len(self.visited)
 
 
 def random_maze_episodes(layout_seeds: list[int], episode_steps: int, seed: int, maze=None):
@@ -219,9 +223,9 @@ def rollouts(policy: str, model: SkillModel, make_episodes, episode_steps: int, 
     for env in envs:
         env.close()
     return [
-        EpisodeStats(len(cells[i]), contacts[i] / episode_steps, speed[i] / episode_steps, bool(reached[i]),
-                     float(ret[i]), int(first[i]), float(closest[i]), np.asarray(paths[i], np.float32),
-                     layouts[i], int(infos[i]["layout_seed"]), frozenset(cells[i]))
+        EpisodeStats(contacts[i] / episode_steps, speed[i] / episode_steps, bool(reached[i]), float(ret[i]),
+                     int(first[i]), float(closest[i]), frozenset(cells[i]), np.asarray(paths[i], np.float32),
+                     layouts[i], int(infos[i]["layout_seed"]))
         for i in range(n)
     ]
 
@@ -335,18 +339,18 @@ def plot_progress(path: Path, curves: dict[str, list[int]], start_steps: int, ti
     return str(path)
 
 
-def plot_visits(out_dir: Path, results: dict[str, list[EpisodeStats]], task: str) -> str:
-    """``visits.png``: per cell of the task's layout, the share of episodes that entered it, per policy."""
+def plot_visits(out_dir: Path, summary: dict[str, dict], layout, task: str) -> str:
+    """``visits.png``: per cell of the task's ``layout``, the share of episodes that entered it (the
+    summaries' ``visit_share``), one panel per policy."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    layout = next(iter(results.values()))[0].layout
     lo, hi = layout.extent()
-    fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results) + 0.8, 4.4), squeeze=False)
-    for ax, (name, stats) in zip(axes[0], results.items()):
-        shown = np.ma.masked_where(layout.walls.astype(bool), visit_share(stats))
+    fig, axes = plt.subplots(1, len(summary), figsize=(4.2 * len(summary) + 0.8, 4.4), squeeze=False)
+    for ax, (name, s) in zip(axes[0], summary.items()):
+        shown = np.ma.masked_where(layout.walls.astype(bool), np.asarray(s["visit_share"]))
         im = ax.imshow(shown, cmap="viridis", vmin=0.0, vmax=1.0, origin="upper", interpolation="nearest",
                        extent=(lo[0], hi[0], lo[1], hi[1]))
         ax.imshow(np.ma.masked_where(~layout.walls.astype(bool), layout.walls), cmap="Greys", vmin=0, vmax=1.6,
@@ -355,12 +359,12 @@ def plot_visits(out_dir: Path, results: dict[str, list[EpisodeStats]], task: str
         sx, sy = layout.cell_to_xy(layout.start)
         ax.plot(sx, sy, marker="s", color="tab:blue", ms=7, ls="none")
         ax.plot(gx, gy, marker="*", color="tab:red", ms=12, ls="none")
-        n_goal = sum(s.reached_goal for s in stats)
-        ax.set_title(f"{name}: {n_goal}/{len(stats)} at the goal", fontsize=10)
+        ax.set_title(f"{name}: {s['episodes_at_goal']}/{len(s['first_goal_step_per_episode'])} at the goal",
+                     fontsize=10)
         ax.set_xticks([])
         ax.set_yticks([])
     fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8, label="share of episodes that entered the cell")
-    fig.suptitle(f"{task}: cells entered in {len(next(iter(results.values())))} episodes per policy "
+    fig.suptitle(f"{task}: cells entered in {len(s['first_goal_step_per_episode'])} episodes per policy "
                  "(square: start, star: goal)", fontsize=10)
     path = out_dir / "visits.png"
     fig.savefig(path, dpi=120)
@@ -427,7 +431,7 @@ def evaluate_checkpoint(params: dict) -> dict:
     }
     if params["plot_episodes"] and task:
         report["plots"] = plot_task_trajectories(out_dir, results, params["plot_episodes"], task)
-        report["plots"].append(plot_visits(out_dir, results, task))
+        report["plots"].append(plot_visits(out_dir, summary, results["prior"][0].layout, task))
         curves = {f"{p} ({len(s['closest_route_steps_per_episode'])} episodes)": s["closest_route_steps_per_episode"]
                   for p, s in summary.items()}
         report["plots"].append(plot_progress(out_dir / "progress.png", curves,
