@@ -13,7 +13,9 @@ Every variant of every experiment at one budget fine-tunes from ONE Stage 1 chec
 uses that budget's Stage 1 instead of making its own (a longer Stage 2 on the same skills).
 ``--stage1-skills <skills.pt>`` pins the skill checkpoint instead of pretraining (an archived build, so
 that the seeds of one build can be run in several sessions; the demonstrations are collected as usual
-and checked against the checkpoint's record of them).
+and checked against the checkpoint's record of them). ``--stage1-demos <demos.h5>`` pins the
+demonstrations instead of collecting them (linked into the root; their recorded collection settings are
+checked against the budget's), so a pinned build at the paper's 85k demonstrations starts at once.
 
 Each Stage 2 run is a subprocess of the train CLI (``python -m skill_critic_ros.train_main``, the
 in-process runner), so a crash of one run does not stop the others; ``--workers`` of them run at once
@@ -261,12 +263,17 @@ class Stage1:
     model, and ``runs/`` does not outlive a machine, so a pinned checkpoint is how the seeds of one Stage 1
     build are spread over sessions and machines. The demonstrations are collected as usual (deterministic:
     their content fingerprint is the same on every machine) and must be the ones the checkpoint was
-    pretrained on; the checkpoint's pretraining settings must be the budget's."""
+    pretrained on; the checkpoint's pretraining settings must be the budget's.
+
+    ``pinned_demos``: a demonstrations file collected earlier (``--stage1-demos``) to use instead of
+    collecting, since the paper's 85,000 take ~21 min here. Its recorded collection settings must be the
+    budget's, and it is linked (not copied: 2.4 GB at the paper's scale) as this root's ``demos.h5``."""
 
     root: Path
     budget: Budget
     python: str = sys.executable
     pinned: Path | None = None
+    pinned_demos: Path | None = None
 
     @property
     def dir(self) -> Path:
@@ -289,7 +296,7 @@ class Stage1:
         collect = {**self.budget.collect_demos, "out": str(self.demos), "progress": False}
         pretrain = {**self.budget.pretrain, "dataset": str(self.demos), "output_dir": str(self.skills.parent),
                     "progress": False}
-        cmds = [[self.python, "-m", "sim_bridge.demos", *set_args(collect)]]
+        cmds = [] if self.pinned_demos is not None else [[self.python, "-m", "sim_bridge.demos", *set_args(collect)]]
         if self.pinned is None:
             cmds.append([self.python, "-m", "skill_critic_ros.pretrain_main", *set_args(pretrain)])
         return cmds
@@ -316,9 +323,49 @@ class Stage1:
                 problems.append(f"pretrain {k}: the budget says {v!r}, the checkpoint used {used[k]!r}")
         return problems
 
+    def pinned_demos_problems(self) -> list[str]:
+        """Why the pinned demonstrations are not what this budget's collection would write."""
+        from sim_bridge import demos
+        from sim_bridge.dataset import load_dataset
+
+        p = demos.parse_args(set_args({**self.budget.collect_demos, "out": str(self.demos)}))
+        want = json.loads(json.dumps(demos.dataset_meta(p)))  # tuples vs lists, as the file stores them
+        data = load_dataset(self.pinned_demos)
+        have = json.loads(json.dumps({k: data.meta.get(k) for k in want}))
+        problems = [f"{k}: the budget's collection records {want[k]!r}, the file {have[k]!r}"
+                    for k in sorted(want) if have[k] != want[k]]
+        n = p["num_trajectories"]
+        if data.num_episodes > n or (data.num_episodes != n and not p["drop_failed"]):
+            problems.append(f"num_trajectories: the budget says {n}, the file holds {data.num_episodes} episodes")
+        return problems
+
+    def _link_pinned_demos(self) -> str | None:
+        """Make this root's ``demos.h5`` the pinned file; the reason if other demonstrations are in its place."""
+        from sim_bridge.dataset import load_dataset
+
+        d, src = self.demos, self.pinned_demos
+        if d.exists():  # a file or a link: kept if it is the pinned data
+            if d.samefile(src) or load_dataset(d).fingerprint() == load_dataset(src).fingerprint():
+                return None
+            return f"{d} holds other demonstrations than the pinned {src}: use another --root"
+        d.parent.mkdir(parents=True, exist_ok=True)
+        tmp = d.with_name(d.name + ".link")
+        tmp.unlink(missing_ok=True)
+        tmp.symlink_to(src)
+        os.replace(tmp, d)  # atomic; also replaces a dangling link (that Stage 1 is then made again)
+        return None
+
     def ensure(self, write: Callable[[str], None]) -> bool:
         """Make the Stage 1 products unless they exist; False if a command failed (see stage1.log)."""
         tag = f"[stage1 {self.budget.stage1_of}]"
+        if self.is_done() and self.pinned_demos is not None:
+            try:
+                other = self._link_pinned_demos()
+            except Exception as e:  # noqa: BLE001 -- an unreadable file: say which, run nothing
+                other = f"cannot compare {self.demos} with the pinned {self.pinned_demos}: {e}"
+            if other:
+                write(f"{tag} FAILED: {other}")
+                return False
         if self.is_done():
             try:
                 other = self.pinned is not None and skill_weights_sha256(self.skills) != skill_weights_sha256(self.pinned)
@@ -335,6 +382,18 @@ class Stage1:
         log = self.dir / "stage1.log"
         t0 = time.time()
         steps = []
+        linked = {}
+        if self.pinned_demos is not None:
+            try:
+                problems = self.pinned_demos_problems()
+                problems = problems or [p for p in [self._link_pinned_demos()] if p]
+            except Exception as e:  # noqa: BLE001 -- e.g. not a demonstrations file
+                problems = [f"unreadable ({type(e).__name__}: {e})"]
+            if problems:
+                write(f"{tag} FAILED: the pinned demonstrations {self.pinned_demos} do not fit: " + "; ".join(problems))
+                return False
+            linked = {"demos_from": str(self.pinned_demos)}
+            write(f"{tag} demonstrations from the pinned {self.pinned_demos} (linked as {self.demos})")
         for cmd in self.commands():
             write(f"{tag} {' '.join(cmd[1:4])} ... (log {log})")
             t = time.time()
@@ -362,7 +421,7 @@ class Stage1:
             restored = {"restored_from": str(self.pinned), "skill_weights_sha256": skill_weights_sha256(self.skills)}
             write(f"{tag} skills from the pinned {self.pinned} (weights {restored['skill_weights_sha256'][:12]})")
         atomic_write_json(self.done_path, {"format": DONE_FORMAT, "finished": now_iso(),
-                                           "seconds": round(time.time() - t0, 1), "steps": steps, **restored,
+                                           "seconds": round(time.time() - t0, 1), "steps": steps, **linked, **restored,
                                            "budget": {"collect_demos": self.budget.collect_demos,
                                                       "pretrain": self.budget.pretrain}})
         write(f"{tag} done in {time.time() - t0:.0f} s: {self.skills}")
@@ -696,8 +755,8 @@ def execute_safely(run: Run, stop: threading.Event, running: dict, finished: dic
 def plan_runs(exp: Experiment, budget: Budget, root: Path, seeds: Sequence[int] | None = None,
               tasks: Sequence[str] | None = None, variants: Sequence[str] | None = None,
               extra: dict | None = None, python: str = sys.executable,
-              stage1_skills: Path | None = None) -> tuple[Stage1, list[Run]]:
-    stage1 = Stage1(root, budget, python, pinned=stage1_skills)
+              stage1_skills: Path | None = None, stage1_demos: Path | None = None) -> tuple[Stage1, list[Run]]:
+    stage1 = Stage1(root, budget, python, pinned=stage1_skills, pinned_demos=stage1_demos)
     chosen = [v for v in exp.variants if (not tasks or v.task in tasks) and (not variants or v.name in variants)]
     if not chosen:
         raise DefinitionError(f"no variant of {exp.name} matches tasks={tasks} variants={variants}")
@@ -847,7 +906,11 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--root", default=str(DEFAULT_RUNS_ROOT), help="runs root (default runs/experiments)")
         p.add_argument("--stage1-skills", metavar="SKILLS_PT",
                        help="use this skill checkpoint (e.g. an archived Stage 1 build) instead of pretraining; "
-                            "the demonstrations are still collected and must be the ones it was pretrained on")
+                            "the demonstrations are still collected (or pinned) and must be the ones it was "
+                            "pretrained on")
+        p.add_argument("--stage1-demos", metavar="DEMOS_H5",
+                       help="use this demonstrations file instead of collecting (it is linked, not copied); its "
+                            "recorded collection settings must be the budget's")
         if name == "run":
             p.add_argument("--workers", type=int, default=2, help="runs at once, one core each (default 2)")
             p.add_argument("--progress-interval", type=float, default=30.0, help="s between progress lines")
@@ -858,8 +921,11 @@ def main(argv: list[str] | None = None) -> int:
         pinned = Path(args.stage1_skills).resolve() if args.stage1_skills else None
         if pinned is not None and not pinned.is_file():
             raise DefinitionError(f"--stage1-skills {args.stage1_skills}: no such file")
+        pinned_demos = Path(args.stage1_demos).resolve() if args.stage1_demos else None
+        if pinned_demos is not None and not pinned_demos.is_file():
+            raise DefinitionError(f"--stage1-demos {args.stage1_demos}: no such file")
         stage1, runs = plan_runs(exp, budget, Path(args.root).resolve(), args.seeds, args.tasks, args.variants,
-                                 parse_set(args.sets), stage1_skills=pinned)
+                                 parse_set(args.sets), stage1_skills=pinned, stage1_demos=pinned_demos)
     except (DefinitionError, OSError, yaml.YAMLError, KeyError) as e:
         print(f"experiments: {e}", file=sys.stderr)
         return 2
@@ -870,6 +936,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "commands":
         for cmd in stage1.commands():
             print(" ".join(cmd))
+        if stage1.pinned_demos is not None:
+            print(f"# demonstrations: {stage1.pinned_demos} linked as {stage1.demos} (its collection settings checked)")
         if stage1.pinned is not None:
             print(f"# skills: {stage1.pinned} copied to {stage1.skills} (its dataset fingerprint and settings checked)")
         for r in runs:

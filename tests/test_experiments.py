@@ -439,6 +439,71 @@ def test_a_pinned_stage1_checkpoint_replaces_pretraining_and_is_checked(tiny, tm
     assert experiments.main([*common[:7], str(tmp_path / "missing.pt"), *common[8:]]) == 2
 
 
+def test_pinned_demonstrations_replace_collection_and_are_checked(tiny, tmp_path):
+    """--stage1-demos: demonstrations collected once (the paper's 85k take ~21 min here) used by another root."""
+    from sim_bridge import demos as demos_cli
+
+    made = tiny["root"] / "stage1" / "tiny"
+    demos = made / "demos.h5"
+    common = ["run", str(tiny["exp"]), "--budget", "tiny", "--stage1-demos", str(demos), "--workers", "1",
+              "--progress-interval", "1", "--variants", "skill_critic", "--set", "total_steps=100"]
+    root = tmp_path / "runs"
+    assert experiments.main([*common, "--root", str(root)]) == 0
+    stage1 = root / "stage1" / "tiny"
+    log = (stage1 / "stage1.log").read_text()
+    assert log.count("$ ") == 1 and "pretrain_main" in log and "sim_bridge.demos" not in log  # pretrained only
+    assert (stage1 / "demos.h5").is_symlink() and (stage1 / "demos.h5").samefile(demos)
+    assert json.loads((stage1 / "done.json").read_text())["demos_from"] == str(demos.resolve())
+    # the budget's pretraining on the same data: the skills of the root that collected it
+    assert report.skill_weights_sha256(stage1 / "pretrain" / "skills.pt") == report.skill_weights_sha256(
+        made / "pretrain" / "skills.pt")
+    run = root / "tiny" / "tiny" / "diagonal_maze" / "skill_critic_s0"
+    assert json.loads((run / "done.json").read_text())["env_steps"] == 100
+
+    # both pinned: nothing of Stage 1 is run
+    both = tmp_path / "both"
+    assert experiments.main([*common, "--root", str(both), "--stage1-skills", str(made / "pretrain" / "skills.pt")]) == 0
+    assert not (both / "stage1" / "tiny" / "stage1.log").exists()
+    assert json.loads((both / "tiny" / "tiny" / "diagonal_maze" / "skill_critic_s0" / "done.json").read_text()
+                      )["env_steps"] == 100
+
+    # demonstrations collected with other settings: refused with every reason, nothing is linked or marked done
+    other = tmp_path / "other.h5"
+    collect = {**TINY["budgets"]["tiny"]["collect_demos"], "seed": 1, "num_trajectories": 3, "out": str(other),
+               "progress": False}
+    assert demos_cli.main(experiments.set_args(collect)) == 0
+    budget = experiments.load_experiment(str(tiny["exp"])).budget("tiny")
+    lines: list[str] = []
+    s1 = experiments.Stage1(tmp_path / "fresh", budget, pinned_demos=other)
+    assert s1.ensure(lines.append) is False
+    assert "seed: the budget's collection records 0, the file 1" in lines[-1]
+    assert "num_trajectories: the budget says 6, the file holds 3 episodes" in lines[-1]
+    assert not s1.demos.exists() and not s1.demos.is_symlink() and not s1.done_path.exists()
+    # a root whose Stage 1 was made from other demonstrations keeps them, and says so
+    before = load_dataset(demos).fingerprint()
+    s1 = experiments.Stage1(tiny["root"], budget, pinned_demos=other)
+    assert s1.ensure(lines.append) is False and "holds other demonstrations" in lines[-1]
+    assert not demos.is_symlink() and load_dataset(demos).fingerprint() == before
+    assert experiments.Stage1(tiny["root"], budget, pinned_demos=demos).ensure(lines.append) is True
+    s1 = experiments.Stage1(root, budget, pinned_demos=other)  # its demos.h5 is a link to the pinned file
+    assert s1.ensure(lines.append) is False and "holds other demonstrations" in lines[-1]
+    assert s1.demos.resolve() == demos.resolve()
+    # a root whose linked file is gone: its Stage 1 is not done, and is made again from the pinned file
+    gone = tmp_path / "gone"
+    shutil.copytree(root / "stage1", gone / "stage1", symlinks=True)
+    (gone / "stage1" / "tiny" / "demos.h5").unlink()
+    (gone / "stage1" / "tiny" / "demos.h5").symlink_to(tmp_path / "moved.h5")  # dangling
+    s1 = experiments.Stage1(gone, budget, pinned_demos=other)
+    assert not s1.is_done() and s1.ensure(lines.append) is False and "do not fit" in lines[-1]
+    s1 = experiments.Stage1(gone, budget, pinned_demos=demos)
+    assert s1.ensure(lines.append) is True and s1.demos.samefile(demos)
+    assert "pretrain_main" in (gone / "stage1" / "tiny" / "stage1.log").read_text().split("$ ")[-1]
+    (tmp_path / "junk.h5").write_bytes(b"not a dataset")
+    s1 = experiments.Stage1(tmp_path / "fresh_junk", budget, pinned_demos=tmp_path / "junk.h5")
+    assert s1.ensure(lines.append) is False and "unreadable" in lines[-1] and not s1.done_path.exists()
+    assert experiments.main([*common, "--root", str(tmp_path / "x"), "--stage1-demos", str(tmp_path / "no.h5")]) == 2
+
+
 def test_eval_run_repeats_the_final_evaluation_and_extends_it(tiny, capsys, tmp_path):
     """benchmarks/eval_run.py: the final policies on more episodes; its first ones are the run's final evaluation."""
     from benchmarks import eval_run
