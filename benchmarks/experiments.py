@@ -358,15 +358,15 @@ class Stage1:
     def ensure(self, write: Callable[[str], None]) -> bool:
         """Make the Stage 1 products unless they exist; False if a command failed (see stage1.log)."""
         tag = f"[stage1 {self.budget.stage1_of}]"
-        if self.is_done() and self.pinned_demos is not None:
-            try:
-                other = self._link_pinned_demos()
-            except Exception as e:  # noqa: BLE001 -- an unreadable file: say which, run nothing
-                other = f"cannot compare {self.demos} with the pinned {self.pinned_demos}: {e}"
-            if other:
-                write(f"{tag} FAILED: {other}")
-                return False
         if self.is_done():
+            if self.pinned_demos is not None:
+                try:
+                    problem = self._link_pinned_demos()
+                except Exception as e:  # noqa: BLE001 -- an unreadable file: say which, run nothing
+                    problem = f"cannot compare {self.demos} with the pinned {self.pinned_demos}: {e}"
+                if problem:
+                    write(f"{tag} FAILED: {problem}")
+                    return False
             try:
                 other = self.pinned is not None and skill_weights_sha256(self.skills) != skill_weights_sha256(self.pinned)
             except Exception as e:  # noqa: BLE001 -- an unreadable checkpoint: say which, run nothing
@@ -386,7 +386,8 @@ class Stage1:
         if self.pinned_demos is not None:
             try:
                 problems = self.pinned_demos_problems()
-                problems = problems or [p for p in [self._link_pinned_demos()] if p]
+                if not problems and (problem := self._link_pinned_demos()):
+                    problems = [problem]
             except Exception as e:  # noqa: BLE001 -- e.g. not a demonstrations file
                 problems = [f"unreadable ({type(e).__name__}: {e})"]
             if problems:
