@@ -36,7 +36,7 @@ import sys
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -485,17 +485,36 @@ def command_paths(runs: Sequence[RunData], name: str) -> set[Path]:
 STAGE1_KEYS = ("dataset_fingerprint", "skill_weights_sha256")  # what identifies a Stage 1 across rebuilds
 
 
-def stage1_fingerprint(runs: Sequence[RunData], dataset: Path) -> dict[str, str]:
-    """Content hashes of the demonstrations (``Dataset.fingerprint``: every array, not the file, whose
-    ``created`` attribute differs on every rebuild) and of the Stage 1 model the runs name, so that a Stage 1
-    rebuilt in a later session (runs/ is not kept) can be checked to be the one the archived runs used."""
+def dataset_fingerprint(path: Path) -> str:
+    """``Dataset.fingerprint`` of a demonstrations file: every array, not the file, whose ``created``
+    attribute differs on every rebuild."""
     from sim_bridge.dataset import load_dataset
 
-    out = {"dataset_fingerprint": load_dataset(dataset).fingerprint()}
-    skills = command_paths(runs, "skill_checkpoint")
-    if len(skills) == 1 and next(iter(skills)).is_file():
-        out["skill_checkpoint"] = os.path.relpath(next(iter(skills)), ROOT)
-        out["skill_weights_sha256"] = skill_weights_sha256(next(iter(skills)))
+    return load_dataset(path).fingerprint()
+
+
+def one_stage1_file(paths: set[Path], digest: Callable[[Path], str]) -> tuple[Path, str] | None:
+    """The file the runs' commands name for one Stage 1 product, and its content digest, or None when they
+    name none, a missing file, or files of other contents. Several paths are one file when they hold the same
+    content: runs of one Stage 1 made under two roots name it by two paths (the harness links or copies a
+    pinned build into each root). The first path in sorted order stands for them."""
+    found = sorted(paths)
+    if not found or not all(p.is_file() for p in found):
+        return None
+    digests = {p.resolve(): None for p in found}  # a symlink is digested once, with its target
+    for target in digests:
+        digests[target] = digest(target)
+    return (found[0], digests[found[0].resolve()]) if len(set(digests.values())) == 1 else None
+
+
+def stage1_fingerprint(runs: Sequence[RunData], dataset: tuple[Path, str]) -> dict[str, str]:
+    """Content hashes of the demonstrations (``one_stage1_file(..., dataset_fingerprint)``) and of the Stage 1
+    model the runs name, so that a Stage 1 rebuilt in a later session (runs/ is not kept) can be checked to
+    be the one the archived runs used."""
+    out = {"dataset_fingerprint": dataset[1]}
+    if (skills := one_stage1_file(command_paths(runs, "skill_checkpoint"), skill_weights_sha256)) is not None:
+        out["skill_checkpoint"] = os.path.relpath(skills[0], ROOT)
+        out["skill_weights_sha256"] = skills[1]
     return out
 
 
@@ -782,11 +801,11 @@ def main(argv: list[str] | None = None) -> int:
     stage1_path = out / STAGE1_NAME
     stage1_was = read_json(stage1_path) if stage1_path.is_file() and not args.no_archive else {}
     # An archive-only report keeps the archive's record: a Stage 1 now in runs/ may be a later rebuild
-    datasets = command_paths(runs, "dataset") if n_live else set()
-    dataset = next(iter(datasets)) if len(datasets) == 1 and next(iter(datasets)).is_file() else None
+    named = one_stage1_file(command_paths(runs, "dataset"), dataset_fingerprint) if n_live else None
+    dataset = named[0] if named is not None else None
     stage1_now = None
-    if dataset is not None and not args.no_archive:
-        stage1_now = {"dataset": os.path.relpath(dataset, ROOT), **stage1_fingerprint(runs, dataset)}
+    if named is not None and not args.no_archive:
+        stage1_now = {"dataset": os.path.relpath(dataset, ROOT), **stage1_fingerprint(runs, named)}
         if n_live < len(runs) and (bad := stage1_mismatch(stage1_was, stage1_now)):
             print(f"report: the Stage 1 in {stage1_now['dataset']} is not the one the archived runs in {archive} "
                   f"used ({', '.join(f'{k} {str(stage1_was[k])[:12]}... archived, {str(stage1_now[k])[:12]}... now' for k in bad)}); "

@@ -382,6 +382,50 @@ def test_stage1_fingerprints_survive_a_rebuild_and_a_different_stage1_is_not_mix
     assert (out / "stage1.json").read_bytes() == before[out / "stage1.json"]
 
 
+def test_runs_that_name_one_stage1_by_two_paths_report_as_one_and_other_contents_do_not(tiny, tmp_path):
+    # seeds of one Stage 1 build run under two roots: one names the demonstrations through a symlink (what
+    # --stage1-demos makes) and a copy of the skills (what --stage1-skills makes); the report is one Stage 1
+    stage1 = tiny["root"] / "stage1" / "tiny"
+    other = tmp_path / "other_stage1"
+    (other / "pretrain").mkdir(parents=True)
+    (other / "demos.h5").symlink_to(stage1 / "demos.h5")
+    shutil.copyfile(stage1 / "pretrain" / "skills.pt", other / "pretrain" / "skills.pt")
+    view = tmp_path / "view"
+    shutil.copytree(tiny["root"] / "tiny", view / "tiny")
+    moved = view / "tiny" / "tiny" / "diagonal_maze" / "sac_s0" / "run_info.json"
+    info = json.loads(moved.read_text())
+    info["command"] = [str(t).replace(str(stage1), str(other)) for t in info["command"]]
+    assert f"dataset={other / 'demos.h5'}" in info["command"]
+    atomic_write_json(moved, info)
+    out, md = tmp_path / "report", tmp_path / "BENCHMARKS.md"
+    common = ["--experiment", str(tiny["exp"]), "--budget", "tiny", "--out", str(out), "--benchmarks-md", str(md),
+              "--root", str(view)]
+    assert report.main(common) == 0
+    record = json.loads((out / "stage1.json").read_text())
+    assert record["dataset_fingerprint"] == load_dataset(stage1 / "demos.h5").fingerprint()
+    assert record["skill_weights_sha256"] == report.skill_weights_sha256(stage1 / "pretrain" / "skills.pt")
+    assert math.isfinite(record["demo_diagonal_share"])
+    assert "the demonstrations score" in (out / "results.md").read_text()
+    # other skill weights under the second path: the runs name two Stage 1 models, so none is recorded
+    ck = safe_torch_load(other / "pretrain" / "skills.pt")
+    weight = next(k for k, v in ck["state_dict"].items() if v.is_floating_point())
+    ck["state_dict"][weight] += 1e-3
+    atomic_torch_save(ck, other / "pretrain" / "skills.pt")
+    shutil.rmtree(out)
+    assert report.main(common) == 0
+    record = json.loads((out / "stage1.json").read_text())
+    assert record["dataset_fingerprint"] == load_dataset(stage1 / "demos.h5").fingerprint()
+    assert "skill_weights_sha256" not in record and "skill_checkpoint" not in record
+    # other demonstrations under the second path: no Stage 1 is named, so no record and no demonstrations' share
+    (other / "demos.h5").unlink()
+    shutil.copyfile(stage1 / "demos.h5", other / "demos.h5")
+    with h5py.File(other / "demos.h5", "r+") as f:
+        f["rewards"][0] += 1.0
+    shutil.rmtree(out)
+    assert report.main(common) == 0
+    assert not (out / "stage1.json").exists()
+
+
 def test_a_pinned_stage1_checkpoint_replaces_pretraining_and_is_checked(tiny, tmp_path):
     """--stage1-skills: the seeds of one Stage 1 build in several sessions (runs/ does not outlive a machine)."""
     made = tiny["root"] / "stage1" / "tiny" / "pretrain" / "skills.pt"
