@@ -89,7 +89,7 @@ variants:
   # Result (BENCHMARKS.md, "Results: the reference settings with the paper's 1M + 1M"): seeds 0 and 1, Skill-Critic
   # 886 and 972 against SPiRL's 0 (20 of 20 episodes at the goal); seeds 2, 3 and 4, 0 against 0.
   # On the 85k Stage 1 build (--budget xlong_data85k --stage1-skills benchmarks/results/stage1-data85k-f16cb97d/skills.pt
-  # --stage1-demos <its 85k demos.h5>): seeds 0-3 hold, 904 / 918 / 1,033 / 916 against 0 / 0 / 0 / 0.
+  # --stage1-demos <its 85k demos.h5>): all five seeds hold, 904 / 918 / 1,033 / 916 / 894 against 0 on each.
   - {name: skill_critic_refobs_w1m, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs,
      set: {warmup_checkpoint: true, hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior,
            hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
