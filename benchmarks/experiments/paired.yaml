@@ -95,6 +95,23 @@ variants:
            hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
   - {name: spirl_refobs_w1m, task: diagonal_maze, algo: spirl, fork_from: skill_critic_refobs_w1m,
      set: {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
+  # The paper's LL ablations of Fig. 7 as the paper runs them: forks of the 1M warm-up of skill_critic_refobs_w1m
+  # (the reference's HL settings), then 1M joint steps with one LL setting changed (default: action prior,
+  # log sigma_a -3, delta_a 80). On the 85k Stage 1 build, where that warm-up meets the goal 35-39 times and the
+  # default holds on all five seeds; the xlong forks above start from a 500k warm-up with diagnostic HL settings.
+  #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong_data85k --seeds 0 1 --root runs/h85k --variants skill_critic_refobs_w1m_uniform skill_critic_refobs_w1m_lsa_m1 --stage1-skills benchmarks/results/stage1-data85k-f16cb97d/skills.pt --stage1-demos <its 85k demos.h5>
+  - {name: skill_critic_refobs_w1m_uniform, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs_w1m,
+     set: {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y",
+           ll_prior: uniform}}
+  - {name: skill_critic_refobs_w1m_lsa_m1, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs_w1m,
+     set: {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y",
+           log_sigma_a: -1.0}}
+  - {name: skill_critic_refobs_w1m_lsa_m5, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs_w1m,
+     set: {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y",
+           log_sigma_a: -5.0}}
+  - {name: skill_critic_refobs_w1m_da40, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs_w1m,
+     set: {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y",
+           delta_a: 40.0}}
   - {name: skill_critic_refcritic, task: diagonal_maze, algo: skill_critic,
      set: {warmup_checkpoint: true, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
   - {name: spirl_refcritic, task: diagonal_maze, algo: spirl, fork_from: skill_critic_refcritic,
