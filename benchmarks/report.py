@@ -11,6 +11,9 @@ Reads every run directory of ``<root>/<experiment>/<budget>/`` (``metrics.csv``,
 
 - ``curves_<task>.png``: evaluation return, evaluation time to goal and training-episode return vs env
   steps; one line per variant (mean over seeds), shaded min-max over seeds;
+- ``hl_<task>_s<seed>.png`` and ``ll_<task>_s<seed>.png``: per seed, the HL's and the LL's training
+  metrics of the hierarchical runs (goal share of the training episodes, temperature, divergence from the
+  prior, with each run's delta_a on the LL's; the critic's batch mean), the LL's from its warm-up end on;
 - ``trajectories_<task>_s<seed>.png``: a deterministic rollout of each plotted variant's final policy
   (its checkpoint) from the evaluation start, over the maze layout (sim_bridge.maze.plot.plot_layout);
 - ``results.md``: the table (final eval return and the mean eval return over the last 10 % of the steps,
@@ -339,6 +342,46 @@ def plot_hl_dynamics(groups: dict, task: str, out_dir: Path, title: str) -> list
     """One PNG per seed with the HL's metrics of every hierarchical run of ``task`` against env steps:
     goal-reaching share of the training episodes, alpha_z, KL_z and Q^z (``HL_PANELS``). A fork shares
     its source's curves up to the fork point (its metrics.csv starts with the source's rows)."""
+    return plot_dynamics(groups, task, out_dir / f"hl_{task}", f"{title}: {task}",
+                         "the HL's temperature, divergence and value (dashed: end of HL warm-up)", HL_PANELS,
+                         lambda r: len(r.series("hl/alpha")[0]) > 0)  # hierarchical runs only
+
+
+# The LL's side (the paper's Fig. 7c, right: the LL's actual divergence from the action prior against its
+# target delta_a): how far the fine-tuned LL moves from the decoder, at what temperature, and its critic.
+LL_PANELS = (HL_PANELS[0], ("ll/alpha", "alpha_a", "log"),
+             ("ll/kl", "KL_a to the action prior (nats)", "log"),
+             ("ll/q", "Q^a (batch mean; symlog: linear within +-{linthresh:g})", "symlog"))
+# A uniform LL prior (the entropy ablation) and ReSkill's residual log log pi_a instead of a KL
+LL_LOG_PI_PANEL = ("ll/log_pi", "log pi_a (uniform prior: the entropy term)", "linear")
+
+
+def plot_ll_dynamics(groups: dict, task: str, out_dir: Path, title: str) -> list[Path]:
+    """One PNG per seed with the LL's metrics of every run of ``task`` whose LL learns after a warm-up
+    (Skill-Critic, ReSkill): goal-reaching share, alpha_a, KL_a with each run's target delta_a, Q^a
+    (``LL_PANELS``), and log pi_a where a run logs it. SPiRL (no LL learner) and the flat algorithms
+    are left out."""
+    def learns(r: RunData) -> bool:
+        return r.algo in WARMUP_ALGOS and len(r.series("ll/alpha")[0]) > 0
+
+    def targets(r: RunData) -> dict:
+        delta_a = run_setting(r, "delta_a") if len(r.series("ll/kl")[0]) else None
+        return {"ll/kl": float(delta_a)} if delta_a is not None else {}
+
+    return plot_dynamics(groups, task, out_dir / f"ll_{task}", f"{title}: {task}",
+                         "the LL's temperature, divergence from the action prior and value (dotted: delta_a; "
+                         "dashed: end of HL warm-up)",
+                         LL_PANELS, learns, extra_panel=LL_LOG_PI_PANEL, targets=targets, from_warmup=True)
+
+
+def plot_dynamics(groups: dict, task: str, stem: Path, title: str, subtitle: str, panels: Sequence[tuple],
+                  chosen: Callable[[RunData], bool], extra_panel: tuple | None = None,
+                  targets: Callable[[RunData], dict] | None = None, from_warmup: bool = False) -> list[Path]:
+    """``<stem>_s<seed>.png`` per seed: ``panels`` ((metric, axis label, scale), the first the moving
+    goal share) over the runs of ``task`` that ``chosen`` keeps. ``extra_panel`` is drawn when a run
+    logs its metric; ``targets(run)`` maps a metric to a value drawn as a dotted line in the run's colour.
+    Every panel spans the same steps: all of the runs', or with ``from_warmup`` from the earliest warm-up
+    end on (the metrics of a learner that starts there)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -350,15 +393,22 @@ def plot_hl_dynamics(groups: dict, task: str, out_dir: Path, title: str) -> list
     for (t, variant, pipe), runs in groups.items():
         if t == task:
             for r in runs:
-                if len(r.series("hl/alpha")[0]):  # hierarchical runs only
+                if chosen(r):
                     by_seed[r.seed].append((variant, pipe, r))
     colour = variant_colours(groups, task)
     paths = []
     for seed, items in sorted(by_seed.items()):
-        fig, axes = plt.subplots(2, 2, figsize=(11.5, 7.2))
+        shown = list(panels)
+        if extra_panel is not None and any(len(r.series(extra_panel[0])[0]) for _, _, r in items):
+            shown.append(extra_panel)
+        cols = 2 if len(shown) <= 4 else 3
+        fig, axes = plt.subplots(2, cols, figsize=(5.75 * cols, 7.2))
         axes = axes.ravel()
-        for ax, (key, name, scale) in zip(axes, HL_PANELS):
+        for ax in axes[len(shown):]:
+            ax.axis("off")
+        for ax, (key, name, scale) in zip(axes, shown):
             ax.xaxis.set_major_formatter(FuncFormatter(kilo_steps))
+            drawn = 0
             for variant, pipe, r in sorted(items, key=lambda x: x[0]):
                 steps, v = r.series(key)
                 if key == "episode/success":
@@ -368,23 +418,57 @@ def plot_hl_dynamics(groups: dict, task: str, out_dir: Path, title: str) -> list
                     steps, v = steps[keep], v[keep]
                 style = "-" if pipe == "in-process" else "--"
                 ax.plot(steps, v, style, color=colour[variant], lw=1.2, label=label(variant, pipe))
+                drawn += len(steps) > 0
+                target = (targets(r) if targets else {}).get(key)
+                if target is not None and target > 0 and len(steps):
+                    ax.axhline(target, color=colour[variant], ls=":", lw=1.2)
             for w in sorted({r.warmup_steps for _, _, r in items if r.warmup_steps}):
                 ax.axvline(w, color="0.5", ls="--", lw=1)
-            ax.set_yscale(scale, **({"linthresh": SYMLOG_LINTHRESH} if scale == "symlog" else {}))
+            if drawn:  # a log axis over nothing (e.g. no KL_a: a uniform LL prior) cannot be drawn
+                ax.set_yscale(scale, **({"linthresh": SYMLOG_LINTHRESH} if scale == "symlog" else {}))
+            else:
+                ax.text(0.5, 0.5, "not logged by these runs", ha="center", va="center", transform=ax.transAxes,
+                        fontsize=10, color="0.4")
             ax.set_xlabel("env steps")
             ax.set_ylabel(name.format(n=SUCCESS_WINDOW, linthresh=SYMLOG_LINTHRESH))
             ax.grid(alpha=0.3)
+        last = max((r.last_step() for _, _, r in items), default=0)
+        warmups = [r.warmup_steps for _, _, r in items if r.warmup_steps]
+        first = min(warmups) if from_warmup and warmups and min(warmups) < last else 0
+        if last > first:
+            for ax in axes[:len(shown)]:
+                ax.set_xlim(first - 0.03 * (last - first), last + 0.03 * (last - first))
         axes[0].set_ylim(-0.05, 1.05)
         axes[0].legend(fontsize=8)
-        fig.suptitle(f"{title}: {task}, seed {seed}\nthe HL's temperature, divergence and value "
-                     "(dashed: end of HL warm-up)")
+        fig.suptitle(f"{title}, seed {seed}\n{subtitle}")
         fig.tight_layout()
-        path = out_dir / f"hl_{task}_s{seed}.png"
+        path = stem.parent / f"{stem.name}_s{seed}.png"
         path.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path, dpi=100)
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def run_setting(r: RunData, name: str):
+    """The trainer parameter ``name`` a run ran with, resolved from its recorded command as train_main
+    resolves it (params/trainer.yaml, then the command's --params-file overlays, then its --set values);
+    None where the run recorded no command or it no longer resolves (a parameter renamed since)."""
+    if not r.command:
+        return None
+    from skill_critic_ros.config import ParamError, parse_ros_args, resolve
+    from skill_critic_ros.core.algo import NODE, TRAINER_SCHEMA
+
+    argv = [str(t) for t in r.command]
+    if "skill_critic_ros.train_main" in argv:
+        argv = argv[argv.index("skill_critic_ros.train_main") + 1:]
+    try:
+        files, overrides, _ = parse_ros_args(argv)
+        # a command recorded on another machine or checkout: its overlay by its path in this repository
+        files = [f if Path(f).is_file() else str(ROOT / "params" / "tasks" / Path(f).name) for f in files]
+        return resolve(NODE, TRAINER_SCHEMA, files, overrides).get(name)
+    except (ParamError, ValueError, OSError):
+        return None
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -819,6 +903,7 @@ def main(argv: list[str] | None = None) -> int:
     figures = [plot_curves(groups, t, out / f"curves_{t}.png", f"{name} ({args.budget})") for t in tasks]
     for t in tasks:
         figures += plot_hl_dynamics(groups, t, out, f"{name} ({args.budget})")
+        figures += plot_ll_dynamics(groups, t, out, f"{name} ({args.budget})")
     rollouts: list = []
     trajectories: dict = {}
     if not args.no_trajectories:

@@ -254,6 +254,46 @@ def test_the_phase_table_spans_the_longest_run_of_a_report():
     assert "750k-1M" in head
 
 
+def test_a_runs_setting_resolves_from_its_command_as_train_main_resolves_it():
+    """Defaults, then the command's task overlay (found in this checkout if recorded elsewhere), then --set."""
+    task_file = ROOT / "params" / "tasks" / "curvy_tunnel.yaml"
+    defaults = yaml.safe_load((ROOT / "params" / "trainer.yaml").read_text())["trainer"]["ros__parameters"]
+    assert defaults["task"] != "curvy_tunnel"  # so the overlay's value shows it was read
+
+    def run(*args):
+        return report.RunData(dir=Path("."), task="curvy_tunnel", variant="v", algo="skill_critic", seed=0,
+                              pipeline="in-process", command=["python", "-m", "skill_critic_ros.train_main", *args])
+    here = run("--params-file", str(task_file), "--set", "delta_a=40.0")
+    assert report.run_setting(here, "delta_a") == 40.0 != defaults["delta_a"]
+    assert report.run_setting(here, "task") == "curvy_tunnel"
+    elsewhere = run("--params-file", "/elsewhere/params/tasks/curvy_tunnel.yaml")
+    assert report.run_setting(elsewhere, "task") == "curvy_tunnel"
+    assert report.run_setting(elsewhere, "delta_a") == defaults["delta_a"]
+    assert report.run_setting(run(), "task") == defaults["task"]
+    assert report.run_setting(run("--set", "no_such_parameter=1"), "delta_a") is None  # renamed since
+    assert report.run_setting(report.RunData(dir=Path("."), task="t", variant="v", algo="sac", seed=0,
+                                             pipeline="in-process"), "delta_a") is None  # no command recorded
+
+
+def test_the_ll_plots_show_the_runs_whose_ll_learns_after_a_warm_up(tmp_path):
+    steps = np.arange(1000.0, 4001.0, 1000.0)
+
+    def run(variant, algo, seed, keys, command=None):
+        return report.RunData(dir=Path("."), task="diagonal_maze", variant=variant, algo=algo, seed=seed,
+                              pipeline="in-process", warmup_steps=2000 if algo != "sac" else None,
+                              columns={k: (steps, np.ones_like(steps)) for k in ("episode/success", *keys)},
+                              command=command)
+    ll = ("ll/alpha", "ll/kl", "ll/q")
+    runs = [run("skill_critic", "skill_critic", 0, ll, ["--set", "delta_a=40.0"]), run("spirl", "spirl", 0, ()),
+            run("skill_critic_uniform", "skill_critic", 1, ("ll/alpha", "ll/q", "ll/log_pi")),
+            run("sac", "sac", 2, ("ll/alpha", "ll/log_pi"))]  # a flat learner: no LL of a hierarchy
+    paths = report.plot_ll_dynamics(report.group(runs), "diagonal_maze", tmp_path, "t")
+    assert paths == [tmp_path / "ll_diagonal_maze_s0.png", tmp_path / "ll_diagonal_maze_s1.png"]
+    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in paths)
+    hl = report.plot_hl_dynamics(report.group(runs), "diagonal_maze", tmp_path, "t")
+    assert hl == []  # none of these runs logged the HL's metrics
+
+
 def test_report_writes_curves_trajectories_and_table(tiny):
     tmp = tiny["tmp"]
     # a run dir as the trainer node leaves it: metrics.csv + checkpoint (config inside), no harness files
@@ -267,7 +307,8 @@ def test_report_writes_curves_trajectories_and_table(tiny):
     args = ["--experiment", str(tiny["exp"]), "--budget", "tiny", "--root", str(tiny["root"]), "--out", str(out),
             "--benchmarks-md", str(md), "--extra-run", str(graph)]
     assert report.main(args) == 0
-    for png in ("curves_diagonal_maze.png", "trajectories_diagonal_maze_s0.png", "hl_diagonal_maze_s0.png"):
+    for png in ("curves_diagonal_maze.png", "trajectories_diagonal_maze_s0.png", "hl_diagonal_maze_s0.png",
+                "ll_diagonal_maze_s0.png"):
         assert (out / png).is_file() and (out / png).read_bytes()[:4] == b"\x89PNG"
     text = md.read_text()
     assert "intro kept" in text
