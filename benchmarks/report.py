@@ -352,7 +352,7 @@ def plot_hl_dynamics(groups: dict, task: str, out_dir: Path, title: str) -> list
 LL_PANELS = (HL_PANELS[0], ("ll/alpha", "alpha_a", "log"),
              ("ll/kl", "KL_a to the action prior (nats)", "log"),
              ("ll/q", "Q^a (batch mean; symlog: linear within +-{linthresh:g})", "symlog"))
-# A uniform LL prior (the entropy ablation) and ReSkill's residual log log pi_a instead of a KL
+# Runs with a uniform LL prior (the entropy ablation) and ReSkill's residual record log pi_a, not KL_a
 LL_LOG_PI_PANEL = ("ll/log_pi", "log pi_a (uniform prior: the entropy term)", "linear")
 
 
