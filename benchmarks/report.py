@@ -63,6 +63,9 @@ TRAJECTORY_VARIANTS = ("spirl", "skill_critic")  # paper Fig. 4: SPiRL (right an
 # ----------------------------------------------------------------------------------------------------
 # Loading runs
 # ----------------------------------------------------------------------------------------------------
+PAUSE_FACTOR = 20.0  # a gap between metrics rows this many times their median gap is a pause, not training
+
+
 @dataclass
 class RunData:
     dir: Path
@@ -88,10 +91,18 @@ class RunData:
         return max((int(s[-1]) for s, _ in self.columns.values() if len(s)), default=0)
 
     def wall_seconds(self) -> float:
+        """The run's wall-clock: the harness's sum over its attempts (done.json), else the metrics rows'
+        ``wall_time`` span less the pauses in it -- gaps over PAUSE_FACTOR x the median gap between rows:
+        a run stopped and resumed in a later session, a fork started by hand after its source (whose rows
+        it begins with, so their time counts)."""
         if self.done and "wall_seconds" in self.done:
             return float(self.done["wall_seconds"])
         _, t = self.series("wall_time")
-        return float(t[-1] - t[0]) if len(t) > 1 else math.nan
+        if len(t) < 2:
+            return math.nan
+        gaps = np.diff(t)
+        median = float(np.median(gaps))
+        return float(gaps[gaps <= PAUSE_FACTOR * median].sum()) if median > 0 else float(t[-1] - t[0])
 
     def first_success_step(self) -> float:
         """Env steps until the goal was first reached (a training episode or an evaluation)."""
@@ -804,7 +815,9 @@ def results_markdown(groups: dict, experiment: str, budget: str, budget_def: dic
               "time to goal = first step within the goal radius, over the evaluations that reached it "
               "(k/n seeds); eval return (last 10 %) = the mean of the evaluations in the last tenth of the run's "
               "steps; steps to first success = env steps until any training episode or evaluation first "
-              "reached the goal; ± = std over seeds.", ""]
+              "reached the goal; wall-clock = the time of the run's own attempts as the harness recorded it "
+              "(done.json), else the span of its metrics rows less the pauses in it (a fork made by hand "
+              "begins with its source's rows, whose time then counts too); ± = std over seeds.", ""]
     lines += phase_table(groups, budget_def)
     if rollouts:
         lines += ["Final policies, one deterministic rollout from the evaluation start (trajectory plots): "

@@ -234,6 +234,22 @@ def test_the_last_tenth_of_a_run_averages_its_last_evaluations():
     assert row["final eval return"] == "0.0" and row["eval return (last 10 %)"] == "305.0"
 
 
+def test_a_runs_wall_clock_leaves_out_the_pauses_between_its_attempts():
+    """Without the harness's done.json: the metrics' wall_time span, less a resume hours later."""
+    first = 1_000.0 + 3.0 * np.arange(100)  # 100 rows 3 s apart, then the run stops ...
+    second = first[-1] + 9 * 3600.0 + 3.0 * np.arange(100)  # ... and resumes nine hours later
+    t = np.r_[first, second]
+    steps = np.arange(len(t), dtype=float)
+
+    def run(wall, done=None):
+        return report.RunData(dir=Path("."), task="diagonal_maze", variant="v", algo="spirl", seed=0,
+                              pipeline="in-process", columns={"wall_time": (steps[:len(wall)], wall)}, done=done)
+    assert run(t).wall_seconds() == pytest.approx(3.0 * 198)
+    assert run(first).wall_seconds() == pytest.approx(3.0 * 99)  # no pause: the whole span
+    assert run(t, done={"wall_seconds": 1234.5}).wall_seconds() == 1234.5  # the harness's own sum wins
+    assert math.isnan(run(t[:1]).wall_seconds())
+
+
 def test_the_phase_table_spans_the_longest_run_of_a_report():
     """Quarters of the budget, or of a longer run's own schedule (an extended warm-up: 2M in a 1M budget)."""
     def run(variant, total, success_at):
