@@ -276,6 +276,17 @@ def seed_band(runs: Sequence[RunData], key: str) -> tuple[np.ndarray, np.ndarray
             np.array([np.max(v) for v in vals]))
 
 
+def on_evaluation_grid(band: tuple, grid: np.ndarray) -> tuple[np.ndarray, ...]:
+    """A ``seed_band`` of a metric that only some evaluations log (time to goal: those that reached the
+    goal) on every evaluation step of ``grid``, NaN where no seed logged it: the plotted line breaks over
+    the evaluations that missed instead of joining the hits on either side of them."""
+    steps, *values = band
+    grid = np.union1d(np.asarray(grid, float), steps)
+    index = {float(s): i for i, s in enumerate(steps)}
+    take = np.array([index.get(float(g), -1) for g in grid])
+    return (grid, *[np.where(take >= 0, np.asarray(v, float)[np.maximum(take, 0)], np.nan) for v in values])
+
+
 CURVE_PANELS = (("eval/return", "evaluation return"), ("eval/time_to_goal", "evaluation time to goal (steps)"),
                 ("episode/return", "training episode return"))
 
@@ -304,13 +315,15 @@ def plot_curves(groups: dict, task: str, path: Path, title: str) -> Path:
             if t != task:
                 continue
             steps, mean, lo, hi = seed_band(runs, key)
+            if key == "eval/time_to_goal" and len(steps):  # broken where no seed's evaluation reached the goal
+                steps, mean, lo, hi = on_evaluation_grid((steps, mean, lo, hi), seed_band(runs, "eval/return")[0])
             style = "-o" if pipe == "in-process" else "--s"  # e.g. the ros-graph twin of a row, dashed
             if not len(steps):
                 ax.plot([], [], style, color=colour[variant], label=f"{label(variant, pipe)} (never)")
                 continue
             drawn += 1
             ax.plot(steps, mean, style, color=colour[variant], ms=3, lw=1.5, label=f"{label(variant, pipe)} (n={len(runs)})")
-            ax.fill_between(steps, lo, hi, color=colour[variant], alpha=0.2, lw=0)
+            ax.fill_between(steps, lo, hi, where=np.isfinite(mean), color=colour[variant], alpha=0.2, lw=0)
         for i, w in enumerate(warmups if drawn else ()):  # the joint phase of Skill-Critic / ReSkill starts here
             ax.axvline(w, color="0.5", ls="--", lw=1, label="end of HL warm-up" if i == 0 else None)
         ax.set_xlabel("env steps")

@@ -250,6 +250,23 @@ def test_a_runs_wall_clock_leaves_out_the_pauses_between_its_attempts():
     assert math.isnan(run(t[:1]).wall_seconds())
 
 
+def test_the_time_to_goal_curve_breaks_over_evaluations_that_missed_the_goal():
+    evals = np.array([25_000.0, 50_000.0, 75_000.0, 100_000.0])
+    hit = evals[[0, 3]]  # only the first and the last evaluation reached the goal
+
+    def run(seed, times):
+        return report.RunData(dir=Path("."), task="diagonal_maze", variant="v", algo="spirl", seed=seed,
+                              pipeline="in-process", columns={"eval/return": (evals, np.r_[500.0, 0, 0, 600]),
+                                                              "eval/time_to_goal": (hit, np.array(times))})
+    runs = [run(0, [1300.0, 1000.0]), run(1, [1500.0, 1200.0])]
+    steps, mean, lo, hi = report.on_evaluation_grid(report.seed_band(runs, "eval/time_to_goal"),
+                                                    report.seed_band(runs, "eval/return")[0])
+    assert steps.tolist() == evals.tolist()
+    assert mean[[0, 3]].tolist() == [1400.0, 1100.0] and np.isnan(mean[1:3]).all()
+    assert lo[[0, 3]].tolist() == [1300.0, 1000.0] and hi[[0, 3]].tolist() == [1500.0, 1200.0]
+    assert np.isnan(lo[1:3]).all() and np.isnan(hi[1:3]).all()
+
+
 def test_the_phase_table_spans_the_longest_run_of_a_report():
     """Quarters of the budget, or of a longer run's own schedule (an extended warm-up: 2M in a 1M budget)."""
     def run(variant, total, success_at):
