@@ -425,6 +425,7 @@ def plot_dynamics(groups: dict, task: str, stem: Path, title: str, subtitle: str
         shown = list(panels)
         if extra_panel is not None and any(len(r.series(extra_panel[0])[0]) for _, _, r in items):
             shown.append(extra_panel)
+        aims = {id(r): targets(r) if targets else {} for _, _, r in items}  # once per run: it reads params files
         cols = 2 if len(shown) <= 4 else 3
         fig, axes = plt.subplots(2, cols, figsize=(5.75 * cols, 7.2))
         axes = axes.ravel()
@@ -443,7 +444,7 @@ def plot_dynamics(groups: dict, task: str, stem: Path, title: str, subtitle: str
                 style = "-" if pipe == "in-process" else "--"
                 ax.plot(steps, v, style, color=colour[variant], lw=1.2, label=label(variant, pipe))
                 drawn += len(steps) > 0
-                target = (targets(r) if targets else {}).get(key)
+                target = aims[id(r)].get(key)
                 if target is not None and target > 0 and len(steps):
                     ax.axhline(target, color=colour[variant], ls=":", lw=1.2)
             for w in sorted({r.warmup_steps for _, _, r in items if r.warmup_steps}):
