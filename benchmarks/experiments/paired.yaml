@@ -112,6 +112,11 @@ variants:
   - {name: skill_critic_refobs_w1m_da40, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs_w1m,
      set: {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y",
            delta_a: 40.0}}
+  # ... and the Q^a-target ablation of Fig. 6 the same way (the paper runs it on Curvy Tunnel: ablations.yaml):
+  # eq. Qatau (bootstrap from Q^a) at every step instead of eq. Qat (from Q^z) upon arrival at a new skill.
+  - {name: skill_critic_refobs_w1m_qa_indep, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs_w1m,
+     set: {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y",
+           qa_target: independent}}
   - {name: skill_critic_refcritic, task: diagonal_maze, algo: skill_critic,
      set: {warmup_checkpoint: true, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
   - {name: spirl_refcritic, task: diagonal_maze, algo: spirl, fork_from: skill_critic_refcritic,
