@@ -55,7 +55,8 @@ LABELS = {"skill_critic": "Skill-Critic", "spirl": "SPiRL", "reskill": "ReSkill"
 # one colour per variant in every figure (variant_colours): SPiRL orange, Skill-Critic green
 COLOURS = {"spirl": "tab:orange", "skill_critic": "tab:green", "reskill": "tab:blue", "sac": "tab:red",
            "bc_sac": "tab:purple"}
-SPARE_COLOURS = ("tab:brown", "tab:pink", "tab:gray", "tab:olive", "tab:cyan", "black")
+SPARE_COLOURS = ("tab:brown", "tab:pink", "tab:gray", "tab:olive", "tab:cyan", "black", "navy", "gold", "teal",
+                 "magenta", "lime", "maroon")
 WARMUP_ALGOS = ("skill_critic", "reskill")  # LL frozen at the decoder mean for hl_warmup_steps (= SPiRL)
 TRAJECTORY_VARIANTS = ("spirl", "skill_critic")  # paper Fig. 4: SPiRL (right angles) vs Skill-Critic (diagonal)
 
@@ -649,9 +650,14 @@ def demo_diagonal_share(dataset_path: Path, episodes: int = 200) -> float:
 
 def variant_colours(groups: dict, task: str) -> dict[str, str]:
     """The colour of each variant of ``task``: COLOURS for the algorithms' own names, spare colours for
-    the others, so a variant looks the same in the curves and the trajectory plots of every report."""
-    spare = iter(SPARE_COLOURS * 4)
-    return {v: COLOURS.get(v) or next(spare) for v in sorted({v for (t, v, _) in groups if t == task})}
+    the others, so a variant looks the same in the curves and the trajectory plots of every report. No two
+    variants of a task share a colour while there are colours left (the spare ones, then the algorithms'
+    colours that no variant of the task is named for); only past that do they repeat."""
+    variants = sorted({v for (t, v, _) in groups if t == task})
+    fixed = {v: COLOURS[v] for v in variants if v in COLOURS}
+    palette = [c for c in (*SPARE_COLOURS, *COLOURS.values()) if c not in fixed.values()]
+    others = [v for v in variants if v not in fixed]
+    return {**fixed, **{v: palette[i % len(palette)] for i, v in enumerate(others)}}
 
 
 def plot_trajectories(groups: dict, task: str, variants: Sequence[str], out_dir: Path,

@@ -981,3 +981,10 @@ def test_a_variant_has_one_colour_in_every_report():
     assert colours["spirl"] == "tab:orange" and colours["skill_critic"] == "tab:green"
     assert set(colours) == {"spirl", "skill_critic", "sc_fork_x", "aaa"}
     assert len(set(colours.values())) == 4 and colours["aaa"] in report.SPARE_COLOURS
+    # a report of many forks (the LL ablations: seven variants, none named for its algorithm) gives each
+    # its own colour; the spare colours ran out at six before, and the seventh repeated the first
+    many = {("diagonal_maze", f"v{i:02d}", "in-process"): [] for i in range(len(report.SPARE_COLOURS) + 3)}
+    many[("diagonal_maze", "spirl", "in-process")] = []
+    colours = report.variant_colours(many, "diagonal_maze")
+    assert colours["spirl"] == "tab:orange"
+    assert len(set(colours.values())) == len(colours)

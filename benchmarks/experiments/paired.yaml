@@ -100,6 +100,8 @@ variants:
   # log sigma_a -3, delta_a 80). On the 85k Stage 1 build, where that warm-up meets the goal 35-39 times and the
   # default holds on all five seeds; the xlong forks above start from a 500k warm-up with diagnostic HL settings.
   #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong_data85k --seeds 0 1 --root runs/h85k --variants skill_critic_refobs_w1m_uniform skill_critic_refobs_w1m_lsa_m1 --stage1-skills benchmarks/results/stage1-data85k-f16cb97d/skills.pt --stage1-demos <its 85k demos.h5>
+  # Result on seed 0 (BENCHMARKS.md, "Results: the paper's LL ablations as the paper runs them"): uniform 0, lsa_m1 0,
+  # lsa_m5 0, da40 934, qa_indep 0, against the default's 904 (final deterministic policy, 20 episodes).
   - {name: skill_critic_refobs_w1m_uniform, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs_w1m,
      set: {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y",
            ll_prior: uniform}}
