@@ -40,6 +40,10 @@ and is left there, unfinished, to be continued when it is asked for itself. (Eve
 evaluation; where the warm-up end is no evaluation point, the source's metrics, and so its forks', hold
 that one extra evaluation row at the fork point.)
 
+Archiving: ``run --archive OUT`` copies every run's metrics.csv, run_info.json and done.json into the
+run archive of ``report.py --out OUT`` (``OUT/runs/``) at every progress line (``RunArchive``), so they
+outlive ``runs/``, which a machine takes with it.
+
 Resuming: invoking the same command again skips runs whose ``done.json`` matches the budget's
 ``total_steps``, and continues every other run from its ``checkpoint.pt`` (``resume: true``); a run
 without a checkpoint restarts from scratch (its partial metrics are removed first, so no step is
@@ -787,9 +791,77 @@ def plan_runs(exp: Experiment, budget: Budget, root: Path, seeds: Sequence[int] 
     return stage1, sorted(planned, key=lambda r: r.fork_depth)
 
 
+class RunArchive:
+    """The run archive of a report folder (``report.py --out OUT``: ``OUT/runs/<task>/<variant>_s<seed>/``),
+    written by the harness as its runs go (``run --archive OUT``).
+
+    ``runs/`` does not outlive the machine: a run finished, or 1.6M steps into 2M, whose report was not
+    yet made is lost with it. The report reads its archive for every run it does not find in ``runs/``, so
+    a copy of each run's ``metrics.csv``, ``run_info.json`` and ``done.json`` there (the files the report
+    writes itself; the final rollout, which needs the checkpoint, is left to the report) keeps its curves
+    and tables. Each file is written atomically, ``metrics.csv`` up to its last whole line; an archived copy
+    with more env steps, or finished where the live run is not, is never replaced by a shorter one (a
+    rerun from step 0 on a new machine). Sources run only to their fork point are not archived."""
+
+    def __init__(self, out: Path):
+        self.out = Path(out)
+        self.runs_dir = self.out / "runs"  # report.ARCHIVE_DIR
+        self._copied: dict[Path, tuple[int, bool]] = {}  # run dir -> (env step, done) of its last copy
+
+    def check_stage1(self, skills: Path) -> str | None:
+        """An error if the archive records another Stage 1 model than ``skills``; else None, recording it
+        (``OUT/stage1.json``, report.STAGE1_NAME) when the archive records none."""
+        path = self.out / "stage1.json"
+        digest = skill_weights_sha256(skills)
+        was = read_json(path) if path.is_file() else {}
+        if was.get("skill_weights_sha256") not in (None, digest):
+            return (f"--archive {self.out}: its runs come from another Stage 1 model (skill_weights_sha256 "
+                    f"{was['skill_weights_sha256'][:12]}... there, {digest[:12]}... here); archive elsewhere")
+        if "skill_weights_sha256" not in was:
+            atomic_write_json(path, {**was, "skill_checkpoint": os.path.relpath(skills, ROOT),
+                                     "skill_weights_sha256": digest})
+        return None
+
+    def path(self, run: Run) -> Path:
+        return self.runs_dir / run.variant.task / f"{run.variant.name}_s{run.seed}"
+
+    def update(self, runs: Sequence[Run]) -> None:
+        for r in runs:
+            if not r.to_fork_point:
+                self.copy(r)
+
+    def copy(self, run: Run) -> bool:
+        """Copy ``run``'s files if it logged something new since the last copy; True if it did."""
+        src = run.dir / "metrics.csv"
+        done = run.done()
+        step = run.logged_step() if src.is_file() else 0
+        key = run.dir.resolve() if run.dir.exists() else run.dir
+        if step == 0 or self._copied.get(key) == (step, done is not None):
+            return False
+        dest = self.path(run)
+        if (dest / "metrics.csv").is_file():
+            kept_done = (dest / DONE_NAME).is_file()
+            kept_step = last_csv_step(dest / "metrics.csv")
+            if (kept_done and done is None) or kept_step > step:
+                return False  # the archive holds more of this run than runs/ does
+        data = src.read_bytes()
+        data = data[: data.rfind(b"\n") + 1]  # the trainer may be writing its next line
+        dest.mkdir(parents=True, exist_ok=True)
+        tmp = dest / "metrics.csv.tmp"
+        tmp.write_bytes(data)
+        os.replace(tmp, dest / "metrics.csv")
+        if (run.dir / "run_info.json").is_file():
+            atomic_write_json(dest / "run_info.json", read_json(run.dir / "run_info.json"))
+        if done is not None:
+            atomic_write_json(dest / DONE_NAME, done)
+        self._copied[key] = (step, done is not None)
+        return True
+
+
 def run_experiment(stage1: Stage1, runs: list[Run], workers: int, progress_interval_s: float = 30.0,
-                   write: Callable[[str], None] = print) -> list[Outcome]:
-    """Stage 1 (once), then every run in a pool of ``workers``; a progress line every interval.
+                   write: Callable[[str], None] = print, archive: RunArchive | None = None) -> list[Outcome]:
+    """Stage 1 (once), then every run in a pool of ``workers``; a progress line every interval, and with
+    ``archive`` a copy of every run's metrics into a report's run archive at each line and at the end.
 
     SIGINT (Ctrl-C) and SIGTERM set a stop flag: the workers stop their children (SIGINT to the child's
     process group, SIGKILL after a deadline) and start no new run. Installing a handler (rather than
@@ -801,19 +873,25 @@ def run_experiment(stage1: Stage1, runs: list[Run], workers: int, progress_inter
     if threading.current_thread() is threading.main_thread():  # signal handlers only work there
         previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        return _run_all(stage1, runs, workers, progress_interval_s, write, stop)
+        return _run_all(stage1, runs, workers, progress_interval_s, write, stop, archive)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
 
 
 def _run_all(stage1: Stage1, runs: list[Run], workers: int, progress_interval_s: float,
-             write: Callable[[str], None], stop: threading.Event) -> list[Outcome]:
+             write: Callable[[str], None], stop: threading.Event,
+             archive: RunArchive | None = None) -> list[Outcome]:
     if not stage1.ensure(write):
         status = "interrupted" if stop.is_set() else "failed"
         return [Outcome(r, status, detail="stage 1 did not finish") for r in runs]
     if stop.is_set():
         return [Outcome(r, "interrupted") for r in runs]
+    if archive is not None:
+        if (error := archive.check_stage1(stage1.skills)) is not None:
+            write(error)
+            return [Outcome(r, "failed", detail="not started: " + error) for r in runs]
+        archive.update(runs)  # runs finished earlier, not archived yet
     running: dict[str, subprocess.Popen] = {}
     total_steps = sum(r.steps_to_run() for r in runs)
     start_steps = sum(r.steps_run(resuming=True) for r in runs)
@@ -835,10 +913,14 @@ def _run_all(stage1: Stage1, runs: list[Run], workers: int, progress_interval_s:
             if time.time() - last >= progress_interval_s:
                 last = time.time()
                 write(progress_line(runs, futures, running, start_steps, total_steps, t0))
+                if archive is not None:
+                    archive.update(runs)
     finally:
         if not all(f.done() for f in futures):  # an exception in this loop: stop the children too
             stop.set()
         pool.shutdown(wait=True)
+        if archive is not None:
+            archive.update(runs)  # also what an interrupted run had logged
     outcomes = [f.result() for f in futures]
     write(progress_line(runs, futures, running, start_steps, total_steps, t0))
     return outcomes
@@ -915,6 +997,10 @@ def main(argv: list[str] | None = None) -> int:
         if name == "run":
             p.add_argument("--workers", type=int, default=2, help="runs at once, one core each (default 2)")
             p.add_argument("--progress-interval", type=float, default=30.0, help="s between progress lines")
+            p.add_argument("--archive", metavar="OUT",
+                           help="copy every run's metrics.csv, run_info.json and done.json into the run archive "
+                                "of this report folder (report.py --out OUT) at each progress line, so that they "
+                                "outlive runs/")
     args = ap.parse_args(argv)
     try:
         exp = load_experiment(args.experiment)
@@ -944,7 +1030,8 @@ def main(argv: list[str] | None = None) -> int:
         for r in runs:
             print(" ".join(r.command()))
         return 0
-    outcomes = run_experiment(stage1, runs, args.workers, args.progress_interval)
+    archive = RunArchive(Path(args.archive).resolve()) if args.archive else None
+    outcomes = run_experiment(stage1, runs, args.workers, args.progress_interval, archive=archive)
     for o in outcomes:
         if o.status in ("failed", "interrupted"):
             print(f"  {o.status}: {o.run.name} {o.detail}")

@@ -415,6 +415,55 @@ def test_report_regenerates_from_its_archive_when_the_runs_are_gone(tiny, tmp_pa
     assert report.main([*common, "--root", str(live), "--no-archive"]) == 2
 
 
+def test_the_harness_archives_its_runs_so_that_the_report_outlives_runs(tiny, tmp_path, capsys):
+    # run --archive OUT: each run's metrics, run_info and done marker are copied into the report folder's run
+    # archive as the runs go (here: runs finished earlier, archived on the next invocation), so a machine
+    # that is gone before the report was made loses no curve or table
+    out = tmp_path / "report"
+    assert experiments.RunArchive(out).runs_dir == out / report.ARCHIVE_DIR  # the folder the report reads
+    rc = experiments.main(["run", str(tiny["exp"]), *tiny["base"], "--workers", "2", "--archive", str(out)])
+    assert rc == 0
+    for name, d in tiny["runs"].items():
+        dest = out / "runs" / "diagonal_maze" / f"{name}_s0"
+        for f in ("metrics.csv", "run_info.json", "done.json"):
+            assert (dest / f).read_bytes() == (d / f).read_bytes(), f
+    skills = tiny["root"] / "stage1" / "tiny" / "pretrain" / "skills.pt"
+    assert json.loads((out / "stage1.json").read_text())["skill_weights_sha256"] == report.skill_weights_sha256(skills)
+    # the report from the archive alone: both runs in its table
+    md = tmp_path / "BENCHMARKS.md"
+    assert report.main(["--experiment", str(tiny["exp"]), "--budget", "tiny", "--root", str(tmp_path / "gone"),
+                        "--out", str(out), "--benchmarks-md", str(md), "--no-trajectories"]) == 0
+    table = (out / "results.md").read_text()
+    assert "| diagonal_maze | Skill-Critic | in-process | 0 | 300 |" in table
+    assert "| diagonal_maze | SAC | in-process | 0 | 300 |" in table
+    # a rerun of the same run on a new machine, shorter so far, does not replace the archived one ...
+    exp = experiments.load_experiment(str(tiny["exp"]))
+    root2 = tmp_path / "runs2"
+    _, runs2 = experiments.plan_runs(exp, exp.budget("tiny"), root2)
+    sac2 = next(r for r in runs2 if r.variant.name == "sac")
+    sac2.dir.mkdir(parents=True)
+    lines = (tiny["runs"]["sac"] / "metrics.csv").read_text().splitlines(keepends=True)
+    (sac2.dir / "metrics.csv").write_text("".join(lines[: len(lines) // 2]) + "12")  # the trainer mid-line
+    archive = experiments.RunArchive(out)
+    before = (out / "runs" / "diagonal_maze" / "sac_s0" / "metrics.csv").read_bytes()
+    assert not archive.copy(sac2)
+    assert (out / "runs" / "diagonal_maze" / "sac_s0" / "metrics.csv").read_bytes() == before
+    # ... and in an empty archive it is copied up to its last whole line, without a done marker
+    fresh = experiments.RunArchive(tmp_path / "fresh")
+    assert fresh.copy(sac2) and not fresh.copy(sac2)  # the second call: nothing new logged
+    kept = fresh.path(sac2)
+    assert (kept / "metrics.csv").read_text() == "".join(lines[: len(lines) // 2])
+    assert not (kept / "done.json").exists()
+    # an archive of another Stage 1 model: the harness refuses to mix its runs in, and starts none
+    other = tmp_path / "other"
+    atomic_write_json(other / "stage1.json", {"skill_weights_sha256": "0" * 64})
+    capsys.readouterr()
+    rc = experiments.main(["run", str(tiny["exp"]), *tiny["base"], "--workers", "2", "--archive", str(other)])
+    assert rc == 1
+    assert "another Stage 1 model" in capsys.readouterr().out
+    assert not (other / "runs").exists()
+
+
 def test_stage1_fingerprints_survive_a_rebuild_and_a_different_stage1_is_not_mixed_in(tiny, tmp_path):
     stage1 = tiny["root"] / "stage1" / "tiny"
     # a rebuild writes other bytes (the dataset's 'created' time, the checkpoint's meta), not other content
