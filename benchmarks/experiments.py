@@ -592,14 +592,29 @@ def read_json(path: Path) -> dict:
 
 
 def atomic_write_json(path: Path, obj: Any) -> None:
+    atomic_write_bytes(path, (json.dumps(obj, indent=1)).encode())
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        json.dump(obj, f, indent=1)
+    with open(tmp, "wb") as f:
+        f.write(data)
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
+
+
+# The run archive of a report folder (report.py --out OUT): what a report needs of each run, kept in git
+ARCHIVE_DIR = "runs"  # OUT/runs/<task>/<variant>[_<pipeline>]_s<seed>/
+STAGE1_NAME = "stage1.json"  # OUT/stage1.json: the Stage 1 the archived runs came from
+
+
+def archive_run_dir(archive: Path, task: str, variant: str, seed: int, pipeline: str = PIPELINE_IN_PROCESS) -> Path:
+    """A run's folder in the run archive ``archive`` (``OUT/runs``)."""
+    pipe = "" if pipeline == PIPELINE_IN_PROCESS else "_" + pipeline.replace("-", "_")
+    return Path(archive) / task / f"{variant}{pipe}_s{seed}"
 
 
 def child_env() -> dict:
@@ -805,13 +820,13 @@ class RunArchive:
 
     def __init__(self, out: Path):
         self.out = Path(out)
-        self.runs_dir = self.out / "runs"  # report.ARCHIVE_DIR
+        self.runs_dir = self.out / ARCHIVE_DIR
         self._copied: dict[Path, tuple[int, bool]] = {}  # run dir -> (env step, done) of its last copy
 
     def check_stage1(self, skills: Path) -> str | None:
         """An error if the archive records another Stage 1 model than ``skills``; else None, recording it
-        (``OUT/stage1.json``, report.STAGE1_NAME) when the archive records none."""
-        path = self.out / "stage1.json"
+        (``OUT/stage1.json``) when the archive records none."""
+        path = self.out / STAGE1_NAME
         digest = skill_weights_sha256(skills)
         was = read_json(path) if path.is_file() else {}
         if was.get("skill_weights_sha256") not in (None, digest):
@@ -823,7 +838,7 @@ class RunArchive:
         return None
 
     def path(self, run: Run) -> Path:
-        return self.runs_dir / run.variant.task / f"{run.variant.name}_s{run.seed}"
+        return archive_run_dir(self.runs_dir, run.variant.task, run.variant.name, run.seed)
 
     def update(self, runs: Sequence[Run]) -> None:
         for r in runs:
@@ -832,11 +847,8 @@ class RunArchive:
 
     def copy(self, run: Run) -> bool:
         """Copy ``run``'s files if it logged something new since the last copy; True if it did."""
-        src = run.dir / "metrics.csv"
-        done = run.done()
-        step = run.logged_step() if src.is_file() else 0
-        key = run.dir.resolve() if run.dir.exists() else run.dir
-        if step == 0 or self._copied.get(key) == (step, done is not None):
+        done, step = run.done(), run.logged_step()  # logged_step: 0 without metrics.csv
+        if step == 0 or self._copied.get(run.dir) == (step, done is not None):
             return False
         dest = self.path(run)
         if (dest / "metrics.csv").is_file():
@@ -844,17 +856,13 @@ class RunArchive:
             kept_step = last_csv_step(dest / "metrics.csv")
             if (kept_done and done is None) or kept_step > step:
                 return False  # the archive holds more of this run than runs/ does
-        data = src.read_bytes()
-        data = data[: data.rfind(b"\n") + 1]  # the trainer may be writing its next line
-        dest.mkdir(parents=True, exist_ok=True)
-        tmp = dest / "metrics.csv.tmp"
-        tmp.write_bytes(data)
-        os.replace(tmp, dest / "metrics.csv")
+        data = (run.dir / "metrics.csv").read_bytes()
+        atomic_write_bytes(dest / "metrics.csv", data[: data.rfind(b"\n") + 1])  # the trainer may be mid-line
         if (run.dir / "run_info.json").is_file():
-            atomic_write_json(dest / "run_info.json", read_json(run.dir / "run_info.json"))
+            atomic_write_bytes(dest / "run_info.json", (run.dir / "run_info.json").read_bytes())
         if done is not None:
             atomic_write_json(dest / DONE_NAME, done)
-        self._copied[key] = (step, done is not None)
+        self._copied[run.dir] = (step, done is not None)
         return True
 
 

@@ -48,7 +48,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.experiments import (  # noqa: E402
-    DEFAULT_RUNS_ROOT, DONE_NAME, atomic_write_json, fmt_time, machine, read_json, skill_weights_sha256)
+    ARCHIVE_DIR, DEFAULT_RUNS_ROOT, DONE_NAME, STAGE1_NAME, archive_run_dir, atomic_write_bytes, atomic_write_json,
+    fmt_time, machine, read_json, skill_weights_sha256)
 
 PIPELINE_GRAPH = "ros-graph"
 LABELS = {"skill_critic": "Skill-Critic", "spirl": "SPiRL", "reskill": "ReSkill", "sac": "SAC", "bc_sac": "BC+SAC"}
@@ -187,9 +188,7 @@ def find_runs(exp_dir: Path) -> list[RunData]:
 # ----------------------------------------------------------------------------------------------------
 # Archive: what a report needs of a run, kept in git (runs/ is not)
 # ----------------------------------------------------------------------------------------------------
-ARCHIVE_DIR = "runs"
 ROLLOUT_NAME = "final_rollout.npz"
-STAGE1_NAME = "stage1.json"
 
 
 def run_key(r: RunData) -> tuple[str, str, str, int]:
@@ -197,8 +196,7 @@ def run_key(r: RunData) -> tuple[str, str, str, int]:
 
 
 def archive_path(archive: Path, r: RunData) -> Path:
-    pipe = "" if r.pipeline == "in-process" else "_" + r.pipeline.replace("-", "_")
-    return archive / r.task / f"{r.variant}{pipe}_s{r.seed}"
+    return archive_run_dir(archive, r.task, r.variant, r.seed, r.pipeline)
 
 
 def merge_runs(live: Sequence[RunData], archived: Sequence[RunData]) -> list[RunData]:
@@ -215,10 +213,7 @@ def write_archive(r: RunData, dest: Path, rollout: tuple[np.ndarray, float] | No
     """Copy a run's metrics and markers (and its final rollout) to ``dest``; each file written atomically."""
     if Path(r.dir).resolve() == dest.resolve():
         return
-    dest.mkdir(parents=True, exist_ok=True)
-    tmp = dest / "metrics.csv.tmp"
-    tmp.write_bytes((Path(r.dir) / "metrics.csv").read_bytes())
-    os.replace(tmp, dest / "metrics.csv")
+    atomic_write_bytes(dest / "metrics.csv", (Path(r.dir) / "metrics.csv").read_bytes())
     info_path = Path(r.dir) / "run_info.json"
     info = read_json(info_path) if info_path.is_file() else {
         "task": r.task, "variant": r.variant, "algo": r.algo, "seed": r.seed,
