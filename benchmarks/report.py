@@ -863,9 +863,7 @@ def replace_section(md_path: Path, key: str, body: str, heading: str) -> None:
         text = text[: text.index(begin)] + block + text[text.index(end) + len(end):]
     else:
         text = text.rstrip("\n") + f"\n\n{heading}\n\n{block}\n"
-    tmp = md_path.with_name(md_path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, md_path)
+    atomic_write_bytes(md_path, text.encode())
 
 
 # ----------------------------------------------------------------------------------------------------
