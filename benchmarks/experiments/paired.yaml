@@ -121,6 +121,14 @@ variants:
   - {name: skill_critic_refobs_w1m_qa_indep, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs_w1m,
      set: {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y",
            qa_target: independent}}
+  # Control (fork.yaml's sc_fork_ll_frozen at this scale): the same fork, but the LL policy is never trained in the
+  # 1M joint steps (ll_policy_delay_steps = the joint phase: Q^a learns, pi_a stays the decoder and acts with its
+  # sigma_a noise, alpha_a held). It separates what the LL learns from what its exploration noise alone does to the
+  # HL's data; SPiRL continues the same warm-up with the decoder mean.
+  #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong_data85k --seeds 0 1 2 --workers 3 --root runs/h85k --variants skill_critic_refobs_w1m_ll_frozen --stage1-skills benchmarks/results/stage1-data85k-f16cb97d/skills.pt --archive benchmarks/results/paired-ref-1m1m-data85k-ll-ablations
+  - {name: skill_critic_refobs_w1m_ll_frozen, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs_w1m,
+     set: {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y",
+           ll_policy_delay_steps: 1000000}}
   - {name: skill_critic_refcritic, task: diagonal_maze, algo: skill_critic,
      set: {warmup_checkpoint: true, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
   - {name: spirl_refcritic, task: diagonal_maze, algo: spirl, fork_from: skill_critic_refcritic,
