@@ -126,6 +126,8 @@ variants:
   # sigma_a noise, alpha_a held). It separates what the LL learns from what its exploration noise alone does to the
   # HL's data; SPiRL continues the same warm-up with the decoder mean.
   #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong_data85k --seeds 0 1 2 --workers 3 --root runs/h85k --variants skill_critic_refobs_w1m_ll_frozen --stage1-skills benchmarks/results/stage1-data85k-f16cb97d/skills.pt --archive benchmarks/results/paired-ref-1m1m-data85k-ll-ablations
+  # (and --seeds 3 4 the same.) Result on seeds 0-4: 0 on every seed (0 of 20 fixed episodes), SPiRL's result and route,
+  # against the default's 904 / 918 / 1,033 / 916 / 894 (BENCHMARKS.md, "The control").
   - {name: skill_critic_refobs_w1m_ll_frozen, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs_w1m,
      set: {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y",
            ll_policy_delay_steps: 1000000}}
