@@ -9,6 +9,8 @@ mode:=train (default): sim_bridge with the step gate, skill_selector (hierarchic
 and trainer; the launch ends when the trainer has trained ``total_steps`` env steps and exits.
 mode:=infer: the policy nodes act from ``checkpoint`` (policy means) without a trainer.
 A ``gym:<id>`` task is served by gym_bridge instead of sim_bridge. Any node exiting ends the launch.
+Unlike skill_critic_bringup, ``ros2 launch`` signals every node at once when it ends, and the Fast DDS of
+the Jazzy wheels can then hang a node in its participant's deletion (README, Known limitations).
 
 Parameters, in increasing precedence, exactly as skill_critic_bringup passes them: the node's defaults
 ``share/skill_critic_ros/params/<node>.yaml``, the task overlay ``params/tasks/<task>.yaml`` if there is

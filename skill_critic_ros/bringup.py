@@ -25,8 +25,9 @@ to that node only. An override no started node knows is an error here, before an
 
 Process handling (skill_critic_ros.procman): each node runs in its own process group with its output
 prefixed by its name and written to ``<log dir>/<node>.log``; SIGINT/SIGTERM to this process stops all
-of them (SIGINT, then SIGKILL after ``--stop-timeout`` s; a node still running then is first asked for
-its threads' stacks, which land in its log). Children get
+of them one at a time in start order, the simulation first (SIGINT, then SIGKILL after ``--stop-timeout``
+s; a node still running then is first asked for its threads' stacks, which land in its log; one at a time
+because of a Fast DDS shutdown livelock, see ``ProcessGroup.stop_all``). Children get
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless it is set. Exit status: 0 done; 1 a node exited
 before the end (its name and exit status are printed); 2 bad arguments or a node refused its parameters;
 130 interrupted.
@@ -373,7 +374,8 @@ def run_graph(plan: Plan, args: argparse.Namespace, out=None,
             else:
                 stopper.event.wait(0.1)
     finally:
-        codes = group.stop_all(timeout=args.stop_timeout)  # a second ^C meanwhile is caught, not fatal
+        # one node at a time, the simulation (started first) first; a second ^C meanwhile is caught, not fatal
+        codes = group.stop_all(timeout=args.stop_timeout)
         if monitor is not None:
             monitor.close()
         stopper.restore()
@@ -433,7 +435,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                     help="parameter override; repeatable")
     ap.add_argument("--namespace", default="", help="ROS namespace of the whole graph (e.g. /robot1)")
     ap.add_argument("--log-dir", default="", help="node logs (default: <run_dir>/logs; infer: <checkpoint dir>/infer_logs)")
-    ap.add_argument("--stop-timeout", type=float, default=20.0, help="s between SIGINT and SIGKILL when stopping")
+    ap.add_argument("--stop-timeout", type=float, default=20.0,
+                    help="s between SIGINT and SIGKILL for each node when stopping (one node at a time)")
     inf = ap.add_argument_group("infer")
     inf.add_argument("--checkpoint", default="", help="trainer checkpoint.pt (or a Stage 1 skills.pt) to act from")
     inf.add_argument("--episodes", type=int, default=1, help="episodes to run before stopping (default 1)")

@@ -3,7 +3,8 @@
 PyPI has no ``ros2 launch``; this is the pip-only equivalent used by the bring-up command
 (skill_critic_ros.bringup), the demo, the benchmarks and the graph tests. Each child runs in its own
 process group (so a terminal ^C reaches only the parent, which forwards it); stopping sends SIGINT,
-waits, then SIGKILL after a deadline. A child whose spec names a ``dump_signal`` is sent it just before
+waits, then SIGKILL after a deadline, one child at a time (:meth:`ProcessGroup.stop_all` says why).
+A child whose spec names a ``dump_signal`` is sent it just before
 the SIGKILL: every skill_critic_ros node prints the Python stack of each of its threads on
 :data:`STACK_DUMP_SIGNAL` (faulthandler), so the log of a child that hung in its shutdown shows where.
 Output lines are prefixed with the child's name, kept (the last ``keep_lines``) and optionally written
@@ -175,22 +176,19 @@ class ProcessGroup:
         return m.popen.returncode
 
     def stop_all(self, timeout: float = 10.0, order: Sequence[str] | None = None) -> dict[str, int]:
-        names = list(order) if order else list(reversed(list(self.procs)))
-        for n in names:  # signal all first so they shut down in parallel
-            m = self.procs[n]
-            if m.popen.poll() is None:
-                _signal_group(m.popen.pid, signal.SIGINT)
-        deadline = time.monotonic() + timeout
-        codes = {}
-        for n in names:
-            m = self.procs[n]
-            try:
-                m.popen.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                self._kill_hung(n, timeout)
-            m.thread.join(timeout=2)
-            codes[n] = m.popen.returncode
-        return codes
+        """:meth:`stop` every child, one after the other, in ``order`` (default: the order they were started
+        in, so a graph whose simulation started first stops at the source of its ticks and the other nodes
+        stop idle). Returns each child's exit code.
+
+        One at a time, not all signalled at once: the Fast DDS 2.14 of the Jazzy wheels can livelock a node
+        that deletes its DDS participant while a discovery callback about a peer that is leaving at the same
+        moment is in flight (``rmw_fastrtps``' ``destroy_participant`` calls
+        ``DomainParticipant::set_listener(nullptr)`` with no timeout, which spins on the participant's lock
+        that the callback waits for, eProsima/Fast-DDS#6513). Nodes that all stop together make that
+        overlap likely: a node then hangs in ``rcl_node_fini`` until the SIGKILL, as seen in CI and
+        reproduced by ``benchmarks/shutdown_race.py``. A child stopped after the previous one has exited
+        sees no peer leave during its own teardown. ``timeout`` is per child."""
+        return {n: self.stop(n, timeout) for n in (list(order) if order else list(self.procs))}
 
     def _kill_hung(self, name: str, timeout: float) -> None:
         """A child still running ``timeout`` s after its SIGINT: note it in its output, ask it for its stacks

@@ -135,7 +135,7 @@ def test_train_until_the_trainer_finishes_then_infer_from_its_checkpoint(tmp_pat
     assert train.wait(timeout=120) == 0, train.log[-5000:]
     log = train.log
     assert "stopped after" in log and "(the trainer finished)" in log
-    assert "trainer=0, ll_policy=0, skill_selector=0, sim_bridge=0" in log
+    assert "sim_bridge=0, skill_selector=0, ll_policy=0, trainer=0" in log
     assert (run_dir / "checkpoint.pt").is_file()
     for n in ("sim_bridge", "skill_selector", "ll_policy", "trainer"):  # per-node logs, default <run_dir>/logs
         assert "shutting down:" in (run_dir / "logs" / f"{n}.log").read_text()
@@ -148,7 +148,7 @@ def test_train_until_the_trainer_finishes_then_infer_from_its_checkpoint(tmp_pat
     assert infer.wait(timeout=120) == 0, infer.log[-5000:]
     log = infer.log
     assert "episode 1/2" in log and "episode 2/2" in log and "2 episode(s): mean return" in log
-    assert "ll_policy=0, skill_selector=0, sim_bridge=0" in log and "trainer" not in log.split("starting")[1][:60]
+    assert "sim_bridge=0, skill_selector=0, ll_policy=0" in log and "trainer" not in log.split("starting")[1][:60]
     with np.load(record) as z:
         assert z["episode_0"].shape == (101, 20) and z["episode_1"].shape == (101, 20)  # step 0 .. 100
         assert z["returns"].shape == (2,)
@@ -202,6 +202,6 @@ def test_sigint_stops_every_node_and_exits_130(tmp_path, tiny_skills):
     child.proc.send_signal(signal.SIGINT)
     assert child.wait(timeout=60) == 130, child.log[-4000:]
     log = child.log
-    assert "(signal SIGINT)" in log and "trainer=0, ll_policy=0, skill_selector=0, sim_bridge=0" in log
+    assert "(signal SIGINT)" in log and "sim_bridge=0, skill_selector=0, ll_policy=0, trainer=0" in log
     for n in ("sim_bridge", "skill_selector", "ll_policy", "trainer"):
         assert "shutting down:" in (tmp_path / "logs" / f"{n}.log").read_text()

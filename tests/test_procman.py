@@ -69,6 +69,45 @@ def test_stop_sends_sigint_first_then_sigkill_after_the_deadline():
     assert g.output("polite").endswith("bye")
 
 
+# on SIGINT: notes the time it got it, takes a while to shut down (as a node deleting its DDS participant),
+# notes the time it exits, exits 0
+SLOW_TO_STOP = ("import signal, sys, time\n"
+                "log = open(sys.argv[1], 'a')\n"
+                "def bye(*a):\n"
+                "    log.write(f'{sys.argv[2]} sigint {time.monotonic()}\\n'); log.flush()\n"
+                "    time.sleep(0.3)\n"
+                "    log.write(f'{sys.argv[2]} exit {time.monotonic()}\\n'); log.flush()\n"
+                "    sys.exit(0)\n"
+                "signal.signal(signal.SIGINT, bye)\n"
+                "print('ready', flush=True)\n"
+                "while True: time.sleep(0.05)\n")
+
+
+def test_stop_all_stops_one_child_at_a_time_in_start_order(tmp_path):
+    """No child gets its SIGINT before the previous one has exited (the Fast DDS shutdown livelock needs
+    a peer leaving during a node's own teardown), and the first started is the first stopped."""
+    events = tmp_path / "events.txt"
+    g = ProcessGroup(out=None)
+    for name in ("sim", "policy", "trainer"):
+        g.start(ProcSpec(name, [PY, "-c", SLOW_TO_STOP, str(events), name]))
+    for name in g.procs:
+        assert g.wait_for_line(name, lambda ln: ln == "ready", 30)
+    assert g.stop_all(timeout=10) == {"sim": 0, "policy": 0, "trainer": 0}
+    log = [ln.split() for ln in events.read_text().splitlines()]
+    assert [(who, what) for who, what, _ in log] == [
+        ("sim", "sigint"), ("sim", "exit"), ("policy", "sigint"), ("policy", "exit"),
+        ("trainer", "sigint"), ("trainer", "exit")]
+    times = [float(t) for _, _, t in log]
+    assert times == sorted(times)
+    events.unlink()
+    for name in ("a", "b"):
+        g.start(ProcSpec(name, [PY, "-c", SLOW_TO_STOP, str(events), name]))
+        assert g.wait_for_line(name, lambda ln: ln == "ready", 30)
+    g.stop_all(timeout=10, order=["b", "a"])  # an explicit order wins
+    assert [ln.split()[:2] for ln in events.read_text().splitlines()] == [
+        ["b", "sigint"], ["b", "exit"], ["a", "sigint"], ["a", "exit"]]
+
+
 def test_kill_and_first_required_exit():
     g = ProcessGroup(out=None)
     g.start(ProcSpec("optional", [PY, "-c", "pass"], required=False))
