@@ -24,7 +24,7 @@ exchanging for ``--warm`` s, they are stopped
 A peer still running ``--hang-after`` s after its SIGINT counts as hung and is SIGKILLed. The table gives,
 per way of stopping: rounds, rounds with a hung peer, hung peers, and the time from the first SIGINT to
 the last exit (median and max over rounds without a hang). The hang is rare and load-dependent (under
-one per cent of rounds here on 2 cores, 2 in 318 stopped together); run enough rounds to see it.
+one per cent of the rounds stopped together, here on 2 cores); run enough rounds to see it.
 """
 from __future__ import annotations
 
