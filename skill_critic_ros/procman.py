@@ -186,8 +186,8 @@ class ProcessGroup:
         ``DomainParticipant::set_listener(nullptr)`` with no timeout, which spins on the participant's lock
         that the callback waits for, eProsima/Fast-DDS#6513). Nodes that all stop together make that
         overlap possible (rare, but twice in one CI run): a node then hangs in ``rcl_node_fini`` until the
-        SIGKILL, as reproduced by ``benchmarks/shutdown_race.py``. A child stopped after the previous one has exited
-        sees no peer leave during its own teardown. ``timeout`` is per child."""
+        SIGKILL, as reproduced by ``benchmarks/shutdown_race.py``. A child stopped after the previous one
+        has exited sees no peer leave during its own teardown. ``timeout`` is per child."""
         return {n: self.stop(n, timeout) for n in (list(order) if order else list(self.procs))}
 
     def _kill_hung(self, name: str, timeout: float) -> None:
