@@ -103,7 +103,7 @@ variants:
   # Result on seed 0 (BENCHMARKS.md, "Results: the paper's LL ablations as the paper runs them"): uniform 0, lsa_m1 0,
   # lsa_m5 0, da40 934, qa_indep 0, against the default's 904 (final deterministic policy, 20 episodes); seed 1:
   # uniform 0, lsa_m1 192 (sampled: 1,223, 20 of 20), lsa_m5 0, da40 905, qa_indep 0, against 918; seed 2: uniform 0,
-  # lsa_m1 0, lsa_m5 0, da40 976, qa_indep 0, against 1,033; seed 3 (two so far): uniform 0, qa_indep 0, against 916.
+  # lsa_m1 0, lsa_m5 0, da40 976, qa_indep 0, against 1,033; seed 3: uniform 0, lsa_m1 0, da40 962, qa_indep 0, against 916.
   - {name: skill_critic_refobs_w1m_uniform, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs_w1m,
      set: {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y",
            ll_prior: uniform}}
