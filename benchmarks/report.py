@@ -20,7 +20,9 @@ Reads every run directory of ``<root>/<experiment>/<budget>/`` (``metrics.csv``,
   success, time to goal, env steps to the first success, wall-clock, pipeline), with the budget, seeds,
   commands and the machine each run recorded, and a per-run table of goal-reaching per quarter; also
   written into BENCHMARKS.md between the markers of this experiment and budget (``--benchmarks-md``;
-  ``--no-md`` to skip);
+  ``--no-md`` to skip). A run stopped before its total_steps (no ``done.json``) is listed apart, with how
+  far it got, and kept out of the table and the figures: its last evaluation is not a final policy's
+  (``--include-unfinished`` reports it anyway);
 - ``runs/<task>/<variant>[_<pipeline>]_s<seed>/``: the archive of every run in the report, small enough for
   git (``metrics.csv``, ``run_info.json``, ``done.json``, ``final_rollout.npz``: the final policy's
   trajectory and return). ``runs/`` (checkpoints, replay buffers) is not in git and is lost with the
@@ -81,6 +83,7 @@ class RunData:
     command: list | None = None
     warmup_steps: int | None = None  # end of the HL warm-up (skill_critic, reskill), None for the others
     machine: str = ""  # run_info.json's machine ("" where not recorded)
+    planned_steps: int | None = None  # the run's total_steps (run_info.json, or the trainer node's config)
 
     def series(self, key: str) -> tuple[np.ndarray, np.ndarray]:
         return self.columns.get(key, (np.zeros(0), np.zeros(0)))
@@ -91,6 +94,11 @@ class RunData:
 
     def last_step(self) -> int:
         return max((int(s[-1]) for s, _ in self.columns.values() if len(s)), default=0)
+
+    def is_unfinished(self) -> bool:
+        """Stopped before its total_steps: no done marker and fewer logged steps than planned. Its last
+        evaluation is not a final policy's, so the report keeps it out of the table and figures."""
+        return self.done is None and self.planned_steps is not None and self.last_step() < self.planned_steps
 
     def wall_seconds(self) -> float:
         """The run's wall-clock: the harness's sum over its attempts (done.json), else the metrics rows'
@@ -155,6 +163,7 @@ def load_run(run_dir: Path, pipeline: str | None = None) -> RunData | None:
         task, variant, algo, seed = info["task"], info["variant"], info["algo"], int(info["seed"])
         pipe, command = info.get("pipeline", "in-process"), info.get("command")
         warmup = info.get("overrides", {}).get("hl_warmup_steps")
+        planned = info.get("overrides", {}).get("total_steps")
         host = str(info.get("machine", ""))
     else:  # e.g. the trainer node: its checkpoint holds the resolved config
         cfg = run_config(run_dir)
@@ -162,11 +171,11 @@ def load_run(run_dir: Path, pipeline: str | None = None) -> RunData | None:
             return None
         task, algo, seed = cfg["task"], cfg["algo"], int(cfg["seed"])
         variant, pipe, command, warmup = algo, PIPELINE_GRAPH, None, cfg.get("hl_warmup_steps")
-        host = ""
+        planned, host = cfg.get("total_steps"), ""
     done = read_json(run_dir / DONE_NAME) if (run_dir / DONE_NAME).is_file() else None
     warmup = int(warmup) if warmup is not None and algo in WARMUP_ALGOS else None
     return RunData(run_dir, task, variant, algo, seed, pipeline or pipe, read_metrics(run_dir / "metrics.csv"),
-                   done, command, warmup, host)
+                   done, command, warmup, host, int(planned) if planned is not None else None)
 
 
 def run_config(run_dir: Path) -> dict | None:
@@ -217,7 +226,8 @@ def write_archive(r: RunData, dest: Path, rollout: tuple[np.ndarray, float] | No
     info_path = Path(r.dir) / "run_info.json"
     info = read_json(info_path) if info_path.is_file() else {
         "task": r.task, "variant": r.variant, "algo": r.algo, "seed": r.seed,
-        "overrides": {} if r.warmup_steps is None else {"hl_warmup_steps": r.warmup_steps}}
+        "overrides": {k: v for k, v in (("hl_warmup_steps", r.warmup_steps), ("total_steps", r.planned_steps))
+                      if v is not None}}
     info["pipeline"] = r.pipeline
     atomic_write_json(dest / "run_info.json", info)
     if r.done is not None:
@@ -813,8 +823,28 @@ def machines_line(runs: Sequence[RunData]) -> str:
     return f"Machine{'s' if len(named) > 1 else ''}: " + "; ".join(named) + ". All shared with other work."
 
 
+def unfinished_table(runs: Sequence[RunData], included: bool) -> list[str]:
+    """The runs stopped before their total_steps: how far each got and what it had shown by then."""
+    if not runs:
+        return []
+    where = ("reported above as if finished (`--include-unfinished`): their last evaluation is not a final "
+             "policy's" if included else "left out of the table and figures above until they finish (`report.py "
+             "--include-unfinished` reports them anyway); their metrics are archived")
+    lines = [f"Unfinished runs, stopped before their total_steps with no done.json, {where}:", "",
+             "| task | variant | pipeline | seed | env steps / planned | training episodes at the goal "
+             "| evaluations above 0 | last eval return |", "|---|---|---|---|---|---|---|---|"]
+    for r in runs:
+        _, success = r.series("episode/success")
+        _, ev = r.series("eval/return")
+        lines.append(f"| {r.task} | {label(r.variant)} | {r.pipeline} | {r.seed} | {r.last_step()}/{r.planned_steps} "
+                     f"| {int(np.sum(success > 0))}/{len(success)} | {int(np.sum(ev > 0))}/{len(ev)} "
+                     f"| {mean_std([r.last('eval/return')], '{:.0f}')} |")
+    return lines + [""]
+
+
 def results_markdown(groups: dict, experiment: str, budget: str, budget_def: dict | None, figures: list[Path],
-                     md_dir: Path, rollouts: Sequence[tuple] = (), demo_share: float = math.nan) -> str:
+                     md_dir: Path, rollouts: Sequence[tuple] = (), demo_share: float = math.nan,
+                     unfinished: Sequence[RunData] = (), unfinished_included: bool = False) -> str:
     cols = ["task", "variant", "pipeline", "seeds", "env steps", "final eval return", "eval return (last 10 %)",
             "final eval success", "eval time to goal", "train return (last 5 ep.)", "steps to first success",
             "wall-clock per run"]
@@ -834,6 +864,7 @@ def results_markdown(groups: dict, experiment: str, budget: str, budget_def: dic
               "(done.json), else the span of its metrics rows less the pauses in it (a fork made by hand "
               "begins with its source's rows, whose time then counts too); ± = std over seeds.", ""]
     lines += phase_table(groups, budget_def)
+    lines += unfinished_table(unfinished, unfinished_included)
     if rollouts:
         lines += ["Final policies, one deterministic rollout from the evaluation start (trajectory plots): "
                   "return, the closest Euclidean distance to the goal centre (m; the goal radius is "
@@ -885,6 +916,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-md", action="store_true", help="do not touch BENCHMARKS.md")
     ap.add_argument("--no-archive", action="store_true",
                     help=f"neither read nor write the run archive (<out>/{ARCHIVE_DIR}/)")
+    ap.add_argument("--include-unfinished", action="store_true",
+                    help="report runs stopped before their total_steps (no done.json) like finished ones; by "
+                         "default they are archived and listed, but kept out of the table and figures")
     args = ap.parse_args(argv)
 
     from benchmarks.experiments import DefinitionError, load_experiment
@@ -924,7 +958,17 @@ def main(argv: list[str] | None = None) -> int:
         if n_live < len(runs) and not any(k in stage1_was for k in STAGE1_KEYS):
             print(f"report: warning: {stage1_path} predates the Stage 1 fingerprints; the archived runs cannot be "
                   f"checked to come from the Stage 1 in {stage1_now['dataset']}", file=sys.stderr)
-    groups = group(runs)
+    unfinished = sorted((r for r in runs if r.is_unfinished()), key=lambda r: (r.task, r.variant, r.pipeline, r.seed))
+    if unfinished:
+        print(f"report: {len(unfinished)} unfinished run{'s' if len(unfinished) > 1 else ''} "
+              f"{'reported as if finished' if args.include_unfinished else 'left out of the table and figures'}: "
+              + ", ".join(f"{r.variant}_s{r.seed} ({r.pipeline}, {r.last_step()}/{r.planned_steps} steps)"
+                          for r in unfinished), file=sys.stderr)
+    reported = runs if args.include_unfinished else [r for r in runs if not r.is_unfinished()]
+    if not reported:
+        print("report: every run is unfinished (--include-unfinished reports them anyway)", file=sys.stderr)
+        return 2
+    groups = group(reported)
     tasks = sorted({t for t, _, _ in groups})
     figures = [plot_curves(groups, t, out / f"curves_{t}.png", f"{name} ({args.budget})") for t in tasks]
     for t in tasks:
@@ -955,7 +999,8 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_archive:
         for r in runs:
             write_archive(r, archive_path(archive, r), trajectories.get(run_key(r)))
-    body = results_markdown(groups, name, args.budget, budget_def, figures, md_path.parent, rollouts, demo_share)
+    body = results_markdown(groups, name, args.budget, budget_def, figures, md_path.parent, rollouts, demo_share,
+                            unfinished, args.include_unfinished)
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.md").write_text(body + "\n")
     if not args.no_md:

@@ -6,6 +6,7 @@ re-invocation, continuation of an unfinished run from its checkpoint, and the re
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -413,6 +414,55 @@ def test_report_regenerates_from_its_archive_when_the_runs_are_gone(tiny, tmp_pa
     assert (out / "trajectories_diagonal_maze_s0.png").read_bytes()[:4] == b"\x89PNG"
     # --no-archive reads only runs/: nothing there now
     assert report.main([*common, "--root", str(live), "--no-archive"]) == 2
+
+
+def test_the_report_keeps_an_unfinished_run_out_of_its_table_and_figures(tiny, tmp_path, capsys):
+    # a run stopped before its total_steps (no done.json): its last evaluation is not a final policy's, so
+    # averaging it into the final returns would report a partial run as a result; it is listed apart instead
+    live = tmp_path / "runs"
+    shutil.copytree(tiny["root"], live)
+
+    def stop_at(run_dir: Path, step: int) -> None:  # as if the run had been stopped at ``step``
+        (run_dir / "done.json").unlink()
+        lines = (run_dir / "metrics.csv").read_text().splitlines(keepends=True)
+        (run_dir / "metrics.csv").write_text(lines[0] + "".join(x for x in lines[1:] if float(x.split(",")[0]) <= step))
+
+    stopped = live / "tiny" / "tiny" / "diagonal_maze" / "skill_critic_s0"
+    stop_at(stopped, 200)
+    run = report.load_run(stopped)
+    assert run.planned_steps == 300 and run.last_step() == 200 and run.is_unfinished()
+    assert not report.load_run(tiny["runs"]["skill_critic"]).is_unfinished()  # done.json: finished
+    assert not dataclasses.replace(run, planned_steps=None).is_unfinished()  # nothing planned is known
+    out, md = tmp_path / "report", tmp_path / "BENCHMARKS.md"
+    common = ["--experiment", str(tiny["exp"]), "--budget", "tiny", "--root", str(live), "--out", str(out),
+              "--benchmarks-md", str(md)]
+    capsys.readouterr()
+    assert report.main(common) == 0
+    assert "1 unfinished run left out of the table and figures: skill_critic_s0 (in-process, 200/300 steps)" \
+        in capsys.readouterr().err
+    text = (out / "results.md").read_text()
+    rows = [line for line in text.splitlines() if line.startswith("| diagonal_maze") and line.count("|") == 13]
+    assert [r.split("|")[2].strip() for r in rows] == ["SAC"]  # the results table: the finished run only
+    assert "Unfinished runs" in text
+    listed = [line for line in text.splitlines() if line.startswith("| diagonal_maze") and line.count("|") == 9]
+    assert len(listed) == 1 and listed[0].startswith("| diagonal_maze | Skill-Critic | in-process | 0 | 200/300 |")
+    ev = run.last("eval/return")
+    assert listed[0].rstrip().endswith(f"| {ev:.0f} |")
+    assert not (out / "hl_diagonal_maze_s0.png").exists()  # the HL/LL figures draw only Skill-Critic: none here
+    # its metrics are archived all the same, without a done marker, so a session that finishes it reports it
+    kept = out / "runs" / "diagonal_maze" / "skill_critic_s0"
+    assert (kept / "metrics.csv").read_bytes() == (stopped / "metrics.csv").read_bytes()
+    assert not (kept / "done.json").exists()
+    # --include-unfinished: in the table as if finished, and still named as unfinished
+    assert report.main([*common, "--include-unfinished"]) == 0
+    text = (out / "results.md").read_text()
+    rows = [line for line in text.splitlines() if line.startswith("| diagonal_maze") and line.count("|") == 13]
+    assert sorted(r.split("|")[2].strip() for r in rows) == ["SAC", "Skill-Critic"]
+    assert "reported above as if finished" in text and (out / "hl_diagonal_maze_s0.png").is_file()
+    # every run unfinished: a clear error, not an empty report
+    stop_at(live / "tiny" / "tiny" / "diagonal_maze" / "sac_s0", 250)
+    assert report.main([*common, "--no-archive"]) == 2
+    assert "every run is unfinished" in capsys.readouterr().err
 
 
 def test_the_harness_archives_its_runs_so_that_the_report_outlives_runs(tiny, tmp_path, capsys):
