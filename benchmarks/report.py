@@ -834,10 +834,9 @@ def unfinished_table(runs: Sequence[RunData], included: bool) -> list[str]:
              "| task | variant | pipeline | seed | env steps / planned | training episodes at the goal "
              "| evaluations above 0 | last eval return |", "|---|---|---|---|---|---|---|---|"]
     for r in runs:
-        _, success = r.series("episode/success")
         _, ev = r.series("eval/return")
         lines.append(f"| {r.task} | {label(r.variant)} | {r.pipeline} | {r.seed} | {r.last_step()}/{r.planned_steps} "
-                     f"| {int(np.sum(success > 0))}/{len(success)} | {int(np.sum(ev > 0))}/{len(ev)} "
+                     f"| {phase_counts(r, [0, r.last_step()])[0]} | {int(np.sum(ev > 0))}/{len(ev)} "
                      f"| {mean_std([r.last('eval/return')], '{:.0f}')} |")
     return lines + [""]
 
