@@ -27,6 +27,9 @@ in-process runner), so a crash of one run does not stop the others; ``--workers`
     run_info.json                          experiment, budget, task, variant, algo, seed, pipeline, command,
                                            machine (CPU model, cores, kernel)
     attempts.jsonl                         one line per attempt: start step, seconds, exit status, machine
+    attempt_current.json                   the running attempt's heartbeat (start, pid, last update), every
+                                           HEARTBEAT_S; a harness killed outright leaves it, and the next
+                                           invocation turns it into that attempt's line (``lost``: true)
     done.json                              written atomically after the final checkpoint was verified
 
 Forks: a variant with ``fork_from: <variant>`` (skill_critic) starts at that variant's warm-up checkpoint
@@ -82,6 +85,9 @@ WARMUP_CHECKPOINT_NAME = "checkpoint_warmup.pt"  # skill_critic_ros.core.runner.
 DONE_FORMAT = "skill_critic_ros.experiment_run/1"
 PIPELINE_IN_PROCESS = "in-process"
 STOP_DEADLINE_S = 30.0  # SIGINT -> SIGKILL
+ATTEMPTS_NAME = "attempts.jsonl"  # one line per attempt: start step, seconds, exit code, machine
+CURRENT_ATTEMPT_NAME = "attempt_current.json"  # the running attempt, rewritten every HEARTBEAT_S
+HEARTBEAT_S = 30.0  # a harness killed outright (SIGKILL, the machine gone) loses at most this much wall-clock
 # Trainer parameters the harness owns: an experiment or budget must not set them.
 HARNESS_KEYS = frozenset({"task", "algo", "seed", "run_dir", "resume", "skill_checkpoint", "dataset", "num_threads"})
 ALGOS = ("skill_critic", "spirl", "reskill", "sac", "bc_sac")
@@ -693,6 +699,52 @@ def wait_for_fork_point(run: Run, stop: threading.Event, finished: dict) -> Outc
     return None
 
 
+def append_attempt(run_dir: Path, record: dict) -> None:
+    with open(run_dir / ATTEMPTS_NAME, "a") as f:
+        f.write(json.dumps(record) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def write_current_attempt(run_dir: Path, start_step: int, t0: float, pid: int, host: str) -> None:
+    """The heartbeat of a running attempt: what ``recover_lost_attempt`` needs if this harness dies unseen."""
+    atomic_write_json(run_dir / CURRENT_ATTEMPT_NAME, {
+        "start": start_step, "started": t0, "updated": time.time(), "pid": pid, "machine": host})
+
+
+def training_pid_alive(pid: int, run_dir: Path) -> bool:
+    """True if ``pid`` is a live process whose command line names ``run_dir`` (not a reused pid)."""
+    try:
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return False
+    return f"run_dir={run_dir}" in cmdline
+
+
+def recover_lost_attempt(run_dir: Path) -> int | None:
+    """An attempt whose harness was killed outright left its heartbeat and no attempts.jsonl line: add that
+    line (``rc`` null, ``lost``: true, its seconds to the last heartbeat) so done.json's wall-clock counts it.
+    Returns the pid instead, touching nothing, if that attempt's training is still running."""
+    current = run_dir / CURRENT_ATTEMPT_NAME
+    if not current.is_file():
+        return None
+    try:
+        beat = json.loads(current.read_text())
+        if training_pid_alive(int(beat["pid"]), run_dir):
+            return int(beat["pid"])
+        record = {"start": int(beat["start"]), "seconds": round(float(beat["updated"]) - float(beat["started"]), 1),
+                  "rc": None, "ended": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(float(beat["updated"]))),
+                  "machine": beat.get("machine", ""), "lost": True}
+    except (ValueError, KeyError, TypeError) as e:  # a torn or foreign file: say so, keep the run going
+        print(f"[experiments] {current}: unreadable heartbeat ({type(e).__name__}: {e}); its attempt is not "
+              f"counted", file=sys.stderr)
+        current.unlink(missing_ok=True)
+        return None
+    append_attempt(run_dir, record)
+    current.unlink()
+    return None
+
+
 def execute(run: Run, stop: threading.Event, running: dict, finished: dict | None = None) -> Outcome:
     """Run (or continue) one Stage 2 run in a subprocess; write done.json when it finished.
 
@@ -710,6 +762,10 @@ def execute(run: Run, stop: threading.Event, running: dict, finished: dict | Non
         if waited is not None:
             return waited
     run.dir.mkdir(parents=True, exist_ok=True)
+    alive = recover_lost_attempt(run.dir)
+    if alive is not None:
+        return Outcome(run, "failed", detail=f"its previous attempt is still training as pid {alive} (its harness "
+                                             f"was killed?); stop that process first")
     start_step = checkpoint_steps(ckpt) if ckpt.is_file() else 0
     if start_step == 0:
         clear_partial(run)
@@ -728,8 +784,12 @@ def execute(run: Run, stop: threading.Event, running: dict, finished: dict | Non
                                 start_new_session=True)
         share_niceness(proc.pid)
         running[run.name] = proc
+        beat = 0.0
         try:
             while True:
+                if time.time() - beat >= HEARTBEAT_S:
+                    beat = time.time()
+                    write_current_attempt(run.dir, start_step, t0, proc.pid, host)
                 try:
                     rc = proc.wait(timeout=1.0)
                     break
@@ -741,9 +801,9 @@ def execute(run: Run, stop: threading.Event, running: dict, finished: dict | Non
         finally:
             running.pop(run.name, None)
     seconds = time.time() - t0
-    with open(run.dir / "attempts.jsonl", "a") as f:
-        f.write(json.dumps({"start": start_step, "seconds": round(seconds, 1), "rc": rc, "ended": now_iso(),
-                            "machine": host}) + "\n")
+    append_attempt(run.dir, {"start": start_step, "seconds": round(seconds, 1), "rc": rc, "ended": now_iso(),
+                             "machine": host})
+    (run.dir / CURRENT_ATTEMPT_NAME).unlink(missing_ok=True)
     if rc != 0:
         status = "interrupted" if stop.is_set() else "failed"
         return Outcome(run, status, seconds, f"exit {rc}; see {run.dir / 'train.log'}")
@@ -754,7 +814,7 @@ def execute(run: Run, stop: threading.Event, running: dict, finished: dict | Non
         if not run.warmup_checkpoint.is_file():
             return Outcome(run, "failed", seconds, f"exit 0 but no {run.warmup_checkpoint}")
         return Outcome(run, "done", seconds, "to its fork point")
-    attempts = [json.loads(line) for line in (run.dir / "attempts.jsonl").read_text().splitlines() if line.strip()]
+    attempts = [json.loads(line) for line in (run.dir / ATTEMPTS_NAME).read_text().splitlines() if line.strip()]
     atomic_write_json(run.dir / DONE_NAME, {
         "format": DONE_FORMAT, "total_steps": run.total_steps, "env_steps": steps, "finished": now_iso(),
         "wall_seconds": round(sum(a["seconds"] for a in attempts), 1), "attempts": len(attempts)})

@@ -150,6 +150,56 @@ def test_run_without_done_marker_is_rerun_and_without_checkpoint_restarts_clean(
     assert steps == sorted(steps) and steps[-1] == 300
 
 
+def test_an_attempt_whose_harness_was_killed_outright_still_counts_in_the_wall_clock(tiny, tmp_path):
+    """SIGKILL (or the machine gone) gives the harness no chance to write the attempt's line: the heartbeat
+    it left becomes that line at the next invocation, and a training still alive is not started twice."""
+    import signal
+    import time
+
+    root = tmp_path / "runs"
+    shutil.copytree(tiny["root"] / "stage1", root / "stage1")  # the same Stage 1, products and all
+    d = root / "tiny" / "tiny" / "diagonal_maze" / "sac_s0"
+    args = ["run", str(tiny["exp"]), "--budget", "tiny", "--root", str(root), "--variants", "sac", "--workers", "1"]
+    harness = subprocess.Popen([sys.executable, "-m", "benchmarks.experiments", *args, "--set", "total_steps=1000000"],
+                               cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               env={**os.environ, "PYTHONPATH": str(ROOT)})
+    beat_file = d / experiments.CURRENT_ATTEMPT_NAME
+    try:
+        deadline = time.monotonic() + 120.0
+        while not beat_file.is_file():
+            assert harness.poll() is None and time.monotonic() < deadline, "no heartbeat from the running attempt"
+            time.sleep(0.05)
+        beat = json.loads(beat_file.read_text())
+        assert beat["start"] == 0 and beat["machine"] == experiments.machine()
+        assert experiments.training_pid_alive(beat["pid"], d)
+        os.killpg(harness.pid, signal.SIGKILL)  # the harness dies unseen; its training (own session) runs on
+        harness.wait(timeout=30)
+        # the training is alive: the run is not started a second time beside it, and nothing is recorded
+        assert experiments.recover_lost_attempt(d) == beat["pid"]
+        assert beat_file.is_file() and not (d / experiments.ATTEMPTS_NAME).exists()
+    finally:
+        for pid in {harness.pid, *([beat["pid"]] if beat_file.is_file() else [])}:
+            try:
+                os.killpg(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        harness.wait(timeout=30)
+    deadline = time.monotonic() + 30.0
+    while experiments.training_pid_alive(beat["pid"], d):
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    # the next invocation records the lost attempt first, then runs the budget's 300 steps
+    assert experiments.main(args) == 0
+    a = attempts(d)
+    assert a[0]["rc"] is None and a[0]["lost"] is True and a[0]["start"] == 0 and a[0]["seconds"] >= 0
+    assert a[1]["rc"] == 0 and "lost" not in a[1] and not beat_file.exists()
+    done = json.loads((d / "done.json").read_text())
+    assert done["attempts"] == 2 and done["wall_seconds"] == pytest.approx(sum(x["seconds"] for x in a), abs=0.11)
+    # a torn heartbeat is reported and dropped, never a crash
+    beat_file.write_text("{")
+    assert experiments.recover_lost_attempt(d) is None and not beat_file.exists() and len(attempts(d)) == 2
+
+
 def test_a_niced_harness_gives_its_runs_its_niceness():
     # A run starts in its own session, hence (Linux, sched autogroups) in its own autogroup, whose nice value
     # decides its CPU share: without share_niceness a harness under `nice -n 19` runs its trainings at nice 0
