@@ -47,7 +47,8 @@ variants:
   # it diverges (2,000 and 45,000), so there the clip alone is tested against delta_z = 1.
   #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong --seeds 2 3 4 --variants skill_critic_dz1_clip spirl_dz1_clip --stage1-skills benchmarks/results/stage1-medium-4bcfd96f/skills.pt
   # Result (BENCHMARKS.md, "Results: delta_z = 1 with clipped targets"): no divergence, but at 1M Skill-Critic is
-  # below SPiRL on seeds 2-4; continued with --set total_steps=1500000 in a copy of the runs.
+  # below SPiRL on seeds 2-4; continued with --set total_steps=1500000 in a copy of the runs. Seeds 0 and 1 ran
+  # later (AMD EPYC) with --seeds 0 1: 0 against 0 at 1M on both, above SPiRL at 1.5M, as seeds 2-4.
   - {name: skill_critic_dz1_clip, task: diagonal_maze, algo: skill_critic,
      set: {warmup_checkpoint: true, delta_z: 1.0, max_step_reward: 1.0}}
   - {name: spirl_dz1_clip, task: diagonal_maze, algo: spirl, fork_from: skill_critic_dz1_clip,
