@@ -12,6 +12,8 @@ The graph is started as ``skill_critic_bringup train`` starts it (bringup.make_p
 from __future__ import annotations
 
 import math
+import os
+import signal
 import time
 
 import numpy as np
@@ -367,9 +369,21 @@ def _kill_and_restart_trainer(g: Graph, peer: Peer, while_dead, settle_actions: 
             seen[:] = [weights[-1].version, safe_torch_load(ckpt)["weights_version"]]
         return seen[0] > seen[1] >= 0
 
-    peer.spin_until(newer_than_checkpoint, 90, "weights newer than the first checkpoint's")
-    n_then = len(peer.actions)  # with the gate, the kill is then mid-run, not mid-delivery of those weights
-    peer.spin_until(lambda: g.check_alive() or len(peer.actions) >= n_then + settle_actions, 60, "more actions")
+    trainer = g.group.procs["trainer"].popen.pid  # its own process group (start_new_session)
+    deadline = time.monotonic() + 120.0
+    while True:
+        peer.spin_until(newer_than_checkpoint, 90, "weights newer than the checkpoint's")
+        n_then = len(peer.actions)  # with the gate, the kill is then mid-run, not mid-delivery of those weights
+        peer.spin_until(lambda: g.check_alive() or len(peer.actions) >= n_then + settle_actions, 60, "more actions")
+        # Frozen, the trainer writes no checkpoint between this check and the kill; a checkpoint written during
+        # the settling actions may have caught up with the newest weights: then let it run on and wait again.
+        os.killpg(trainer, signal.SIGSTOP)
+        peer.spin_for_messages()  # weights already on the wire
+        if max(w.version for w in weights) > safe_torch_load(ckpt)["weights_version"]:
+            break
+        os.killpg(trainer, signal.SIGCONT)
+        seen[:] = [-1, -1]
+        assert time.monotonic() < deadline, "every kill point found a checkpoint as new as the weights"
     g.group.kill("trainer")
     peer.spin_for_messages()
     saved = safe_torch_load(ckpt)
