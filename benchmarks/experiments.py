@@ -589,8 +589,9 @@ def machine() -> str:
     return f"{model}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
 
 
-def now_iso() -> str:
-    return time.strftime("%Y-%m-%dT%H:%M:%S%z")
+def now_iso(t: float | None = None) -> str:
+    """Local time (now, or the epoch seconds ``t``) as the harness's files write it."""
+    return time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(t))
 
 
 def read_json(path: Path) -> dict:
@@ -733,7 +734,7 @@ def recover_lost_attempt(run_dir: Path) -> int | None:
         if training_pid_alive(int(beat["pid"]), run_dir):
             return int(beat["pid"])
         record = {"start": int(beat["start"]), "seconds": round(float(beat["updated"]) - float(beat["started"]), 1),
-                  "rc": None, "ended": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(float(beat["updated"]))),
+                  "rc": None, "ended": now_iso(float(beat["updated"])),
                   "machine": beat.get("machine", ""), "lost": True}
     except (ValueError, KeyError, TypeError) as e:  # a torn or foreign file: say so, keep the run going
         print(f"[experiments] {current}: unreadable heartbeat ({type(e).__name__}: {e}); its attempt is not "

@@ -11,9 +11,11 @@ import json
 import math
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import h5py
@@ -153,9 +155,6 @@ def test_run_without_done_marker_is_rerun_and_without_checkpoint_restarts_clean(
 def test_an_attempt_whose_harness_was_killed_outright_still_counts_in_the_wall_clock(tiny, tmp_path):
     """SIGKILL (or the machine gone) gives the harness no chance to write the attempt's line: the heartbeat
     it left becomes that line at the next invocation, and a training still alive is not started twice."""
-    import signal
-    import time
-
     root = tmp_path / "runs"
     shutil.copytree(tiny["root"] / "stage1", root / "stage1")  # the same Stage 1, products and all
     d = root / "tiny" / "tiny" / "diagonal_maze" / "sac_s0"
