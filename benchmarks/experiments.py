@@ -35,7 +35,7 @@ in-process runner), so a crash of one run does not stop the others; ``--workers`
 Forks: a variant with ``fork_from: <variant>`` (skill_critic) starts at that variant's warm-up checkpoint
 of the same seed (``train_main --fork-from``; the source sets ``warmup_checkpoint: true``) with its own LL
 settings; a spirl variant forked so continues the warm-up with its HL alone (a SPiRL run from step 0, bit
-for bit). A skill_critic fork with a longer ``hl_warmup_steps`` extends its source's warm-up, and may be
+for bit), and a reskill variant with its HL and a fresh residual LL (a ReSkill run from step 0, bit for bit). A skill_critic fork with a longer ``hl_warmup_steps`` extends its source's warm-up, and may be
 a source itself (SPiRL continuing the extended warm-up). Sources are planned with their forks and run
 first; a fork waits until its fork point exists. A source that was not asked for (``--variants`` names
 its fork only) runs to its fork point and no further -- its warm-up checkpoint is all the fork needs --
@@ -91,7 +91,7 @@ HEARTBEAT_S = 30.0  # a harness killed outright (SIGKILL, the machine gone) lose
 # Trainer parameters the harness owns: an experiment or budget must not set them.
 HARNESS_KEYS = frozenset({"task", "algo", "seed", "run_dir", "resume", "skill_checkpoint", "dataset", "num_threads"})
 ALGOS = ("skill_critic", "spirl", "reskill", "sac", "bc_sac")
-FORK_ALGOS = ("skill_critic", "spirl")  # skill_critic_ros.core.runner.FORK_ALGOS
+FORK_ALGOS = ("skill_critic", "spirl", "reskill")  # skill_critic_ros.core.runner.FORK_ALGOS
 
 
 class DefinitionError(ValueError):
@@ -226,7 +226,7 @@ def load_experiment(name_or_path: str) -> Experiment:
             src = by_key.get((v.task, src.fork_from))
         src = by_key[(v.task, v.fork_from)]
         if v.algo not in FORK_ALGOS or src.algo != "skill_critic":
-            raise DefinitionError(f"{where}: only {' and '.join(FORK_ALGOS)} variants fork, from skill_critic variants")
+            raise DefinitionError(f"{where}: only {', '.join(FORK_ALGOS)} variants fork, from skill_critic variants")
         if src.overrides.get("warmup_checkpoint") is not True:
             raise DefinitionError(f"{where}: the source must set warmup_checkpoint: true (its fork point)")
     if "budgets" in doc:

@@ -6,7 +6,8 @@
 
 ``--fork-from`` starts a skill_critic run at another skill_critic run's warm-up checkpoint
 (``warmup_checkpoint``), with this run's LL settings, or a spirl run there (it continues the warm-up as
-SPiRL, the HL alone) (``skill_critic_ros.core.runner.fork_run``); if ``run_dir`` already holds a
+SPiRL, the HL alone), or a reskill run (its HL, and a fresh residual LL trained from there)
+(``skill_critic_ros.core.runner.fork_run``); if ``run_dir`` already holds a
 checkpoint and ``resume`` is true, that checkpoint is continued instead (the fork was made earlier).
 A skill_critic run with a longer ``hl_warmup_steps`` than the source's extends its warm-up (the run with
 that warm-up from step 0, bit for bit).

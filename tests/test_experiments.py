@@ -932,7 +932,7 @@ def test_fork_variants_start_at_their_sources_warmup_checkpoint(tiny):
     for variants, match in (([dict(source, fork="x")], "unknown keys"),
                             ([dict(fork, fork_from="nope"), source], "must name a variant"),
                             ([fork, dict(source, set={})], "warmup_checkpoint"),
-                            ([dict(fork, algo="reskill"), source], "only skill_critic and spirl"),
+                            ([dict(fork, algo="sac"), source], "only skill_critic, spirl, reskill"),
                             ([fork, dict(source, algo="spirl")], "from skill_critic variants")):
         f.write_text(yaml.safe_dump(dict(TINY, variants=variants)))
         with pytest.raises(experiments.DefinitionError, match=match):

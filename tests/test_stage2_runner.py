@@ -239,7 +239,7 @@ def test_a_fork_rebuilds_the_ll_from_its_configuration_and_refuses_other_changes
     with pytest.raises(CheckpointMismatchError, match="gamma_z"):  # acts during the warm-up: not forkable
         fork_state(warm, tiny_cfg("skill_critic", gamma_z=0.9, **common), spec, sm)
     with pytest.raises(CheckpointMismatchError, match="only skill_critic"):
-        fork_state(warm, tiny_cfg("reskill", **common), spec, sm)
+        fork_state(warm, tiny_cfg("sac", **common), spec, sm)
     late = safe_torch_load(tmp_path / "src" / "checkpoint.pt")  # step 60: past the warm-up
     with pytest.raises(CheckpointMismatchError, match="end of the HL warm-up"):
         fork_state(late, tiny_cfg("skill_critic", **common), spec, sm)
@@ -291,6 +291,53 @@ def test_a_spirl_fork_of_a_skill_critic_warmup_is_a_spirl_run_from_scratch(tmp_p
         fork_state(late, tiny_cfg("spirl", **common), spec, sm)
     with pytest.raises(CheckpointMismatchError, match="from a skill_critic warm-up"):
         fork_state(safe_torch_load(tmp_path / "scratch" / "checkpoint.pt"), cfg, spec, sm)
+
+
+def test_a_reskill_fork_of_a_skill_critic_warmup_is_a_reskill_run_from_scratch(tmp_path):
+    """ReSkill's warm-up is Skill-Critic's too (the HL alone, the residual off, the same LL transitions
+    stored), so ReSkill continuing Skill-Critic's warm-up checkpoint must end exactly where a ReSkill run
+    from step 0 ends, its residual trained after the fork: learner, acting policies, episode, metrics."""
+    import csv as _csv
+
+    from skill_critic_ros.core.runner import WARMUP_CHECKPOINT_NAME, fork_state
+
+    spec = ToyPointEnv().spec
+    sm = tiny_skill_model(spec, H=H)
+    common = dict(hl_warmup_steps=40, learning_starts=8, eval_interval=50, log_interval=10, total_steps=110,
+                  reskill_residual_weight=0.5)
+    _run(tiny_cfg("skill_critic", run_dir=str(tmp_path / "src"), warmup_checkpoint=True, **common), sm)
+    scratch = _run(tiny_cfg("reskill", run_dir=str(tmp_path / "scratch"), **common), sm)
+    warm = safe_torch_load(tmp_path / "src" / WARMUP_CHECKPOINT_NAME)
+    cfg = tiny_cfg("reskill", run_dir=str(tmp_path / "fork"), resume=True, **common)
+    state = fork_state(warm, cfg, spec, sm)
+    assert state["learner"]["algo"] == "reskill" and state["learner"]["ll"]["updates"] == 0
+    assert_same_state(state["learner"]["replay_ll"], warm["learner"]["replay_ll"])  # the warm-up's LL data kept
+    for agent in (state["learner"]["agent"], state["acting_agent"]):  # ReSkill's LL: decoder + zero residual
+        assert {k.split(".", 1)[0] for k in agent["ll"]} == {"ll_finetune", "decoder", "residual"}
+    (tmp_path / "fork").mkdir()
+    torch.save(state, tmp_path / "fork" / "checkpoint.pt")
+    fork = _run(cfg, sm)
+    assert fork["learner"].ll.updates > 0 and fork["learner"].hl.updates > state["learner"]["hl"]["updates"]
+    res = fork["learner"].agent.residual.net.mlp.last_layer.weight
+    assert res.abs().sum() > 0  # the residual learnt after the fork (it starts at zero)
+    a, b = scratch["learner"].state_dict(), fork["learner"].state_dict()
+    ca, cb = a.pop("config"), b.pop("config")
+    assert {k for k in ca if ca[k] != cb[k]} == {"run_dir", "resume"}
+    assert_same_state(a, b)
+    end = [safe_torch_load(tmp_path / d / "checkpoint.pt") for d in ("scratch", "fork")]
+    for key in ("acting_agent", "assembler", "collector"):
+        assert_same_state(end[0][key], end[1][key], key)
+
+    def rows(run):  # the fork's own rows: every value the same as the run from scratch
+        with open(tmp_path / run / "metrics.csv") as f:
+            return [{k: v for k, v in r.items() if not k.startswith(("wall", "rate/"))}
+                    for r in _csv.DictReader(f) if int(float(r["step"])) > 40]
+    assert rows("scratch") == rows("fork") and rows("fork")
+    # the HL side may not change; a residual weight may (it acts after the warm-up only)
+    with pytest.raises(CheckpointMismatchError, match="gamma_z"):
+        fork_state(warm, tiny_cfg("reskill", **{**common, "gamma_z": 0.9}), spec, sm)
+    other = fork_state(warm, tiny_cfg("reskill", **{**common, "reskill_residual_weight": 0.2}), spec, sm)
+    assert other["config"]["reskill_residual_weight"] == 0.2
 
 
 def test_an_extended_warmup_is_the_run_with_the_longer_warmup_from_step_0(tmp_path):

@@ -132,6 +132,16 @@ variants:
   - {name: skill_critic_refobs_w1m_ll_frozen, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs_w1m,
      set: {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y",
            ll_policy_delay_steps: 1000000}}
+  # The paper's other baselines at the same 1M + 1M schedule on the same build (Fig. 3 of the paper: SAC and BC+SAC
+  # never reach the goal; ReSkill reaches it and then loses it). SAC and BC+SAC are flat, with no HL and no warm-up:
+  # 2M env steps from step 0 (BC+SAC first clones the budget's demonstrations). ReSkill continues the same 1M HL
+  # warm-up as the two above (its warm-up is Skill-Critic's bit for bit: the HL alone, the LL at the decoder mean;
+  # tests/test_stage2_runner.py), then trains its residual LL policy for 1M steps with the HL.
+  #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong_data85k --seeds 4 --root runs/h85k --variants reskill_refobs_w1m sac_2m bc_sac_2m --stage1-skills benchmarks/results/stage1-data85k-f16cb97d/skills.pt
+  - {name: reskill_refobs_w1m, task: diagonal_maze, algo: reskill, fork_from: skill_critic_refobs_w1m,
+     set: {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
+  - {name: sac_2m, task: diagonal_maze, algo: sac, set: {total_steps: 2000000}}
+  - {name: bc_sac_2m, task: diagonal_maze, algo: bc_sac, set: {total_steps: 2000000}}
   - {name: skill_critic_refcritic, task: diagonal_maze, algo: skill_critic,
      set: {warmup_checkpoint: true, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
   - {name: spirl_refcritic, task: diagonal_maze, algo: spirl, fork_from: skill_critic_refcritic,

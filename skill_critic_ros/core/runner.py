@@ -30,6 +30,8 @@ A fork with the source's own configuration continues it bit for bit (tests/test_
 A spirl run may fork there too: Skill-Critic's warm-up is SPiRL's bit for bit, so a SPiRL run that
 continues it (the HL alone, the LL at the decoder mean) is a SPiRL run from step 0 -- same data, same HL,
 same RNG streams -- which pairs the two methods on one warm-up (tested against a SPiRL run from scratch).
+A reskill run likewise: its warm-up is Skill-Critic's too (the residual is off until it ends), and after
+the fork it trains its residual LL (tested against a ReSkill run from scratch).
 """
 from __future__ import annotations
 
@@ -60,13 +62,13 @@ RESUMABLE_CHANGES = frozenset({
     "join_timeout", "metrics_period",  # trainer node only: no effect on learning
     "warmup_checkpoint",
 })
-FORK_ALGOS = ("skill_critic", "spirl")  # what may start at a skill_critic warm-up checkpoint
+FORK_ALGOS = ("skill_critic", "spirl", "reskill")  # what may start at a skill_critic warm-up checkpoint
 # Parameters a fork at the end of the warm-up may change as well: they act on the LL learner only, which
 # does nothing during the warm-up and is rebuilt at the fork (fork_run).
 FORKABLE_CHANGES = frozenset({
     "delta_a", "log_sigma_a", "alpha_a_init", "qa_target", "ll_prior", "arrival_regulariser",
     "target_entropy_per_dim", "ll_updates_per_step", "batch_size_ll", "ll_policy_delay_steps",
-    "ll_policy_obs", "ll_critic_obs",
+    "ll_policy_obs", "ll_critic_obs", "reskill_residual_weight",
 })
 # HL settings a diagnostic fork may change when asked to by name (``fork_state(allow=...)``, train_main
 # --fork-allow): constants of the HL update that no saved state holds (an optimiser's learning rate, say,
@@ -344,8 +346,8 @@ def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model, allow: frozense
     ``cfg``, all else kept. ``source``: a skill_critic checkpoint of the runner or the trainer node taken
     at the end of its HL warm-up (``warmup_checkpoint``); the result keeps its format.
 
-    Refused (CheckpointMismatchError) unless the source is skill_critic and this run skill_critic or
-    spirl (``_spirl_continuation``), the source stands exactly at the end of its warm-up with no LL update
+    Refused (CheckpointMismatchError) unless the source is skill_critic and this run skill_critic,
+    spirl (``_spirl_continuation``) or reskill (``_reskill_continuation``), the source stands exactly at the end of its warm-up with no LL update
     made, and the configurations differ only in RESUMABLE_CHANGES, FORKABLE_CHANGES and ``allow`` (a
     subset of DIAGNOSTIC_CHANGES).
 
@@ -363,7 +365,7 @@ def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model, allow: frozense
     saved = AlgoConfig.saved_config(source["config"])
     if cfg.algo not in FORK_ALGOS or saved.get("algo") != "skill_critic":
         raise CheckpointMismatchError(
-            f"only {' and '.join(FORK_ALGOS)} runs fork, from a skill_critic warm-up "
+            f"only {', '.join(FORK_ALGOS)} runs fork, from a skill_critic warm-up "
             f"(source {saved.get('algo')!r}, this run {cfg.algo!r})")
     steps = int(source["env_steps"])
     if steps != int(saved["hl_warmup_steps"]) or source["learner"]["ll"]["updates"] != 0:
@@ -371,7 +373,7 @@ def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model, allow: frozense
             f"a fork starts at the end of the HL warm-up: this checkpoint is at env step {steps} with "
             f"{source['learner']['ll']['updates']} LL updates, its warm-up ends at {saved['hl_warmup_steps']}")
     extends = is_warmup_extension(source, cfg)
-    changeable = (FORKABLE_CHANGES | allow | ({"algo"} if cfg.algo == "spirl" else frozenset())
+    changeable = (FORKABLE_CHANGES | allow | ({"algo"} if cfg.algo != "skill_critic" else frozenset())
                   | ({"hl_warmup_steps"} if extends else frozenset()))
     text = config_changes(saved, cfg, RESUMABLE_CHANGES | changeable)
     if text:
@@ -390,6 +392,8 @@ def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model, allow: frozense
     fresh = Learner(cfg, spec, skill_model).state_dict(include_replay=False)
     if cfg.algo == "spirl":
         return _spirl_continuation(source, now, fresh)
+    if cfg.algo == "reskill":
+        return _reskill_continuation(source, now, fresh)
     state = dict(source, config=now)
     learner = dict(source["learner"], config=now, ll=fresh["ll"])
     learner["agent"] = dict(learner["agent"])
@@ -422,6 +426,23 @@ def _spirl_continuation(source: dict, now: dict, fresh: dict) -> dict:
         return dict(src_agent, ll=fresh["agent"]["ll"])
 
     learner["agent"] = agent(src["agent"])
+    state = dict(source, config=now, learner=learner)
+    if "acting_agent" in source:  # the runner's; the trainer node's checkpoints hold the learner's only
+        state["acting_agent"] = agent(source["acting_agent"])
+    return state
+
+
+def _reskill_continuation(source: dict, now: dict, fresh: dict) -> dict:
+    """fork_state for a reskill run (config ``now``, a new reskill learner's state ``fresh``). ReSkill's
+    warm-up is Skill-Critic's: the same HL, the LL at the decoder mean (residual off), and the same LL
+    transitions kept (the executed action, in a buffer seeded alike). So the source's HL, generators,
+    replays and episode in progress continue, with ReSkill's LL: the frozen decoder and a fresh residual
+    policy and residual SAC learner. The warm-up flag is the source's, as in a skill_critic fork."""
+    def agent(src_agent: dict) -> dict:
+        return dict(src_agent, ll={**fresh["agent"]["ll"], "ll_finetune": src_agent["ll"]["ll_finetune"]})
+
+    learner = dict(source["learner"], config=now, algo=fresh["algo"], ll=fresh["ll"])
+    learner["agent"] = agent(learner["agent"])
     state = dict(source, config=now, learner=learner)
     if "acting_agent" in source:  # the runner's; the trainer node's checkpoints hold the learner's only
         state["acting_agent"] = agent(source["acting_agent"])
