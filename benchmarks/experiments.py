@@ -35,7 +35,8 @@ in-process runner), so a crash of one run does not stop the others; ``--workers`
 Forks: a variant with ``fork_from: <variant>`` (skill_critic) starts at that variant's warm-up checkpoint
 of the same seed (``train_main --fork-from``; the source sets ``warmup_checkpoint: true``) with its own LL
 settings; a spirl variant forked so continues the warm-up with its HL alone (a SPiRL run from step 0, bit
-for bit), and a reskill variant with its HL and a fresh residual LL (a ReSkill run from step 0, bit for bit). A skill_critic fork with a longer ``hl_warmup_steps`` extends its source's warm-up, and may be
+for bit), and a reskill variant with its HL and a fresh residual LL (a ReSkill run from step 0, bit for
+bit). A skill_critic fork with a longer ``hl_warmup_steps`` extends its source's warm-up, and may be
 a source itself (SPiRL continuing the extended warm-up). Sources are planned with their forks and run
 first; a fork waits until its fork point exists. A source that was not asked for (``--variants`` names
 its fork only) runs to its fork point and no further -- its warm-up checkpoint is all the fork needs --

@@ -312,8 +312,10 @@ def test_a_reskill_fork_of_a_skill_critic_warmup_is_a_reskill_run_from_scratch(t
     state = fork_state(warm, cfg, spec, sm)
     assert state["learner"]["algo"] == "reskill" and state["learner"]["ll"]["updates"] == 0
     assert_same_state(state["learner"]["replay_ll"], warm["learner"]["replay_ll"])  # the warm-up's LL data kept
-    for agent in (state["learner"]["agent"], state["acting_agent"]):  # ReSkill's LL: decoder + zero residual
-        assert {k.split(".", 1)[0] for k in agent["ll"]} == {"ll_finetune", "decoder", "residual"}
+    init = {k: v for k, v in Agent.build(cfg, spec, sm).ll_state_dict().items() if k != "ll_finetune"}
+    assert {k.split(".", 1)[0] for k in init} == {"decoder", "residual"}
+    for agent in (state["learner"]["agent"], state["acting_agent"]):  # ReSkill's LL: decoder + fresh residual
+        assert_same_state({k: v for k, v in agent["ll"].items() if k != "ll_finetune"}, init)
     (tmp_path / "fork").mkdir()
     torch.save(state, tmp_path / "fork" / "checkpoint.pt")
     fork = _run(cfg, sm)

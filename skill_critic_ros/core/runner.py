@@ -347,9 +347,9 @@ def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model, allow: frozense
     at the end of its HL warm-up (``warmup_checkpoint``); the result keeps its format.
 
     Refused (CheckpointMismatchError) unless the source is skill_critic and this run skill_critic,
-    spirl (``_spirl_continuation``) or reskill (``_reskill_continuation``), the source stands exactly at the end of its warm-up with no LL update
-    made, and the configurations differ only in RESUMABLE_CHANGES, FORKABLE_CHANGES and ``allow`` (a
-    subset of DIAGNOSTIC_CHANGES).
+    spirl (``_spirl_continuation``) or reskill (``_reskill_continuation``), the source stands exactly at
+    the end of its warm-up with no LL update made, and the configurations differ only in
+    RESUMABLE_CHANGES, FORKABLE_CHANGES and ``allow`` (a subset of DIAGNOSTIC_CHANGES).
 
     A skill_critic ``cfg`` with a longer ``hl_warmup_steps`` than the source's extends the warm-up
     (``is_warmup_extension``): the LL stays frozen at the decoder mean until the new end, so the run is
