@@ -245,11 +245,27 @@ def test_a_fork_rebuilds_the_ll_from_its_configuration_and_refuses_other_changes
         fork_state(late, tiny_cfg("skill_critic", **common), spec, sm)
 
 
+def _assert_fork_is_the_run_from_scratch(tmp_path, scratch, fork, changed, fork_step):
+    """The runs in tmp_path/scratch and tmp_path/fork end the same: learner (configs differing in
+    ``changed`` only), acting policies, assembler, collector, and every metrics row after ``fork_step``."""
+    a, b = scratch["learner"].state_dict(), fork["learner"].state_dict()
+    ca, cb = a.pop("config"), b.pop("config")
+    assert {k for k in ca if ca[k] != cb[k]} == changed
+    assert_same_state(a, b)
+    end = [safe_torch_load(tmp_path / d / "checkpoint.pt") for d in ("scratch", "fork")]
+    for key in ("acting_agent", "assembler", "collector"):
+        assert_same_state(end[0][key], end[1][key], key)
+
+    def rows(run):  # the fork's own rows: every value the same as the run from scratch
+        with open(tmp_path / run / "metrics.csv") as f:
+            return [{k: v for k, v in r.items() if not k.startswith(("wall", "rate/"))}
+                    for r in csv.DictReader(f) if int(float(r["step"])) > fork_step]
+    assert rows("scratch") == rows("fork") and rows("fork")
+
+
 def test_a_spirl_fork_of_a_skill_critic_warmup_is_a_spirl_run_from_scratch(tmp_path):
     """Skill-Critic's warm-up is SPiRL's bit for bit, so SPiRL continuing it (experiment "paired") must
     end exactly where a SPiRL run from step 0 ends: learner, acting policies, episode, metrics."""
-    import csv as _csv
-
     from skill_critic_ros.core.runner import WARMUP_CHECKPOINT_NAME, fork_state
 
     spec = ToyPointEnv().spec
@@ -266,19 +282,7 @@ def test_a_spirl_fork_of_a_skill_critic_warmup_is_a_spirl_run_from_scratch(tmp_p
     torch.save(state, tmp_path / "fork" / "checkpoint.pt")
     fork = _run(cfg, sm)
     assert fork["learner"].hl.updates > state["learner"]["hl"]["updates"] > 0  # it learnt after the fork
-    a, b = scratch["learner"].state_dict(), fork["learner"].state_dict()
-    ca, cb = a.pop("config"), b.pop("config")
-    assert {k for k in ca if ca[k] != cb[k]} == {"run_dir", "resume", "delta_a"}
-    assert_same_state(a, b)
-    end = [safe_torch_load(tmp_path / d / "checkpoint.pt") for d in ("scratch", "fork")]
-    for key in ("acting_agent", "assembler", "collector"):
-        assert_same_state(end[0][key], end[1][key], key)
-
-    def rows(run):  # the fork's own rows: every value the same as the run from scratch
-        with open(tmp_path / run / "metrics.csv") as f:
-            return [{k: v for k, v in r.items() if not k.startswith(("wall", "rate/"))}
-                    for r in _csv.DictReader(f) if int(float(r["step"])) > 40]
-    assert rows("scratch") == rows("fork") and rows("fork")
+    _assert_fork_is_the_run_from_scratch(tmp_path, scratch, fork, {"run_dir", "resume", "delta_a"}, 40)
     # the HL side may not change, and the warm-up must end on a sync point of the acting policies
     with pytest.raises(CheckpointMismatchError, match="gamma_z"):
         fork_state(warm, tiny_cfg("spirl", **{**common, "gamma_z": 0.9}), spec, sm)
@@ -297,8 +301,6 @@ def test_a_reskill_fork_of_a_skill_critic_warmup_is_a_reskill_run_from_scratch(t
     """ReSkill's warm-up is Skill-Critic's too (the HL alone, the residual off, the same LL transitions
     stored), so ReSkill continuing Skill-Critic's warm-up checkpoint must end exactly where a ReSkill run
     from step 0 ends, its residual trained after the fork: learner, acting policies, episode, metrics."""
-    import csv as _csv
-
     from skill_critic_ros.core.runner import WARMUP_CHECKPOINT_NAME, fork_state
 
     spec = ToyPointEnv().spec
@@ -322,19 +324,7 @@ def test_a_reskill_fork_of_a_skill_critic_warmup_is_a_reskill_run_from_scratch(t
     assert fork["learner"].ll.updates > 0 and fork["learner"].hl.updates > state["learner"]["hl"]["updates"]
     res = fork["learner"].agent.residual.net.mlp.last_layer.weight
     assert res.abs().sum() > 0  # the residual learnt after the fork (it starts at zero)
-    a, b = scratch["learner"].state_dict(), fork["learner"].state_dict()
-    ca, cb = a.pop("config"), b.pop("config")
-    assert {k for k in ca if ca[k] != cb[k]} == {"run_dir", "resume"}
-    assert_same_state(a, b)
-    end = [safe_torch_load(tmp_path / d / "checkpoint.pt") for d in ("scratch", "fork")]
-    for key in ("acting_agent", "assembler", "collector"):
-        assert_same_state(end[0][key], end[1][key], key)
-
-    def rows(run):  # the fork's own rows: every value the same as the run from scratch
-        with open(tmp_path / run / "metrics.csv") as f:
-            return [{k: v for k, v in r.items() if not k.startswith(("wall", "rate/"))}
-                    for r in _csv.DictReader(f) if int(float(r["step"])) > 40]
-    assert rows("scratch") == rows("fork") and rows("fork")
+    _assert_fork_is_the_run_from_scratch(tmp_path, scratch, fork, {"run_dir", "resume"}, 40)
     # the HL side may not change; a residual weight may (it acts after the warm-up only)
     with pytest.raises(CheckpointMismatchError, match="gamma_z"):
         fork_state(warm, tiny_cfg("reskill", **{**common, "gamma_z": 0.9}), spec, sm)
