@@ -394,24 +394,33 @@ def fork_state(source: dict, cfg: AlgoConfig, spec, skill_model, allow: frozense
         return _spirl_continuation(source, now, fresh)
     if cfg.algo == "reskill":
         return _reskill_continuation(source, now, fresh)
-    state = dict(source, config=now)
-    learner = dict(source["learner"], config=now, ll=fresh["ll"])
-    learner["agent"] = dict(learner["agent"])
-    agents = [learner["agent"]]
-    if "acting_agent" in source:  # the runner's; the trainer node's checkpoints hold the learner's only
-        state["acting_agent"] = dict(source["acting_agent"])
-        agents.append(state["acting_agent"])
-    for agent in agents:  # the fresh LL policy; the warm-up flag: the source's, or still warming up
-        finetune = torch.tensor(False) if extends else agent["ll"]["ll_finetune"]
-        agent["ll"] = {**fresh["agent"]["ll"], "ll_finetune": finetune}
-    state["learner"] = learner
-    return state
+    return _skill_critic_continuation(source, now, fresh, extends)
 
 
 def is_warmup_extension(source: dict, cfg: AlgoConfig) -> bool:
     """True if ``cfg`` continues the warm-up checkpoint ``source`` as a skill_critic run whose HL warm-up
     is longer than the source's (the source ended its warm-up at its env step; this run's goes on)."""
     return cfg.algo == "skill_critic" and cfg.hl_warmup_steps > int(source["env_steps"])
+
+
+def _continuation(source: dict, now: dict, learner: dict, agent: Callable[[dict], dict]) -> dict:
+    """The forked checkpoint: ``source`` under config ``now`` with the learner state ``learner``, whose
+    agent is ``agent`` of the source learner's, and so is the acting agent where the source has one."""
+    state = dict(source, config=now, learner=dict(learner, agent=agent(source["learner"]["agent"])))
+    if "acting_agent" in source:  # the runner's; the trainer node's checkpoints hold the learner's only
+        state["acting_agent"] = agent(source["acting_agent"])
+    return state
+
+
+def _skill_critic_continuation(source: dict, now: dict, fresh: dict, extends: bool) -> dict:
+    """fork_state for a skill_critic run (config ``now``, a new learner's state ``fresh``): all of the
+    source but its LL learner and LL policy, which are ``fresh``'s. The warm-up flag is the source's, or
+    still warming up where this run's warm-up is longer (``extends``)."""
+    def agent(src_agent: dict) -> dict:
+        finetune = torch.tensor(False) if extends else src_agent["ll"]["ll_finetune"]
+        return dict(src_agent, ll={**fresh["agent"]["ll"], "ll_finetune": finetune})
+
+    return _continuation(source, now, dict(source["learner"], config=now, ll=fresh["ll"]), agent)
 
 
 def _spirl_continuation(source: dict, now: dict, fresh: dict) -> dict:
@@ -425,11 +434,7 @@ def _spirl_continuation(source: dict, now: dict, fresh: dict) -> dict:
     def agent(src_agent: dict) -> dict:  # the source's HL and generators, SPiRL's decoder as the LL
         return dict(src_agent, ll=fresh["agent"]["ll"])
 
-    learner["agent"] = agent(src["agent"])
-    state = dict(source, config=now, learner=learner)
-    if "acting_agent" in source:  # the runner's; the trainer node's checkpoints hold the learner's only
-        state["acting_agent"] = agent(source["acting_agent"])
-    return state
+    return _continuation(source, now, learner, agent)
 
 
 def _reskill_continuation(source: dict, now: dict, fresh: dict) -> dict:
@@ -441,12 +446,8 @@ def _reskill_continuation(source: dict, now: dict, fresh: dict) -> dict:
     def agent(src_agent: dict) -> dict:
         return dict(src_agent, ll={**fresh["agent"]["ll"], "ll_finetune": src_agent["ll"]["ll_finetune"]})
 
-    learner = dict(source["learner"], config=now, algo=fresh["algo"], ll=fresh["ll"])
-    learner["agent"] = agent(learner["agent"])
-    state = dict(source, config=now, learner=learner)
-    if "acting_agent" in source:  # the runner's; the trainer node's checkpoints hold the learner's only
-        state["acting_agent"] = agent(source["acting_agent"])
-    return state
+    return _continuation(source, now, dict(source["learner"], config=now, algo=fresh["algo"], ll=fresh["ll"]),
+                         agent)
 
 
 def fork_run(source_path: str | Path, cfg: AlgoConfig, write: Callable[[str], None] = _stderr,
