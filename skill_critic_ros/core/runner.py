@@ -404,9 +404,11 @@ def is_warmup_extension(source: dict, cfg: AlgoConfig) -> bool:
 
 
 def _continuation(source: dict, now: dict, learner: dict, agent: Callable[[dict], dict]) -> dict:
-    """The forked checkpoint: ``source`` under config ``now`` with the learner state ``learner``, whose
-    agent is ``agent`` of the source learner's, and so is the acting agent where the source has one."""
-    state = dict(source, config=now, learner=dict(learner, agent=agent(source["learner"]["agent"])))
+    """The forked checkpoint: ``source`` and the learner state ``learner``, both under config ``now``;
+    the learner's agent is ``agent`` of the source learner's, and so is the acting agent where the
+    source has one."""
+    learner = dict(learner, config=now, agent=agent(source["learner"]["agent"]))
+    state = dict(source, config=now, learner=learner)
     if "acting_agent" in source:  # the runner's; the trainer node's checkpoints hold the learner's only
         state["acting_agent"] = agent(source["acting_agent"])
     return state
@@ -420,7 +422,7 @@ def _skill_critic_continuation(source: dict, now: dict, fresh: dict, extends: bo
         finetune = torch.tensor(False) if extends else src_agent["ll"]["ll_finetune"]
         return dict(src_agent, ll={**fresh["agent"]["ll"], "ll_finetune": finetune})
 
-    return _continuation(source, now, dict(source["learner"], config=now, ll=fresh["ll"]), agent)
+    return _continuation(source, now, dict(source["learner"], ll=fresh["ll"]), agent)
 
 
 def _spirl_continuation(source: dict, now: dict, fresh: dict) -> dict:
@@ -446,8 +448,7 @@ def _reskill_continuation(source: dict, now: dict, fresh: dict) -> dict:
     def agent(src_agent: dict) -> dict:
         return dict(src_agent, ll={**fresh["agent"]["ll"], "ll_finetune": src_agent["ll"]["ll_finetune"]})
 
-    return _continuation(source, now, dict(source["learner"], config=now, algo=fresh["algo"], ll=fresh["ll"]),
-                         agent)
+    return _continuation(source, now, dict(source["learner"], algo=fresh["algo"], ll=fresh["ll"]), agent)
 
 
 def fork_run(source_path: str | Path, cfg: AlgoConfig, write: Callable[[str], None] = _stderr,
