@@ -1010,7 +1010,8 @@ def progress_line(runs, futures, running, start_steps: int, total_steps: int, t0
 
 
 def status_table(runs: list[Run]) -> str:
-    lines = [f"{'run':<36} {'state':<9} {'env steps':>17} {'wall':>9}"]
+    w = max([36, *(len(r.name) for r in runs)])  # the run column as wide as its longest name
+    lines = [f"{'run':<{w}} {'state':<9} {'env steps':>17} {'wall':>9}"]
     for r in runs:
         d = r.done()
         if d:
@@ -1020,7 +1021,7 @@ def status_table(runs: list[Run]) -> str:
             if r.reached():  # not done, yet nothing to do: a source asked for only as one, at its fork point
                 state = "forkpoint"
             steps, wall = r.logged_step(), "-"
-        lines.append(f"{r.name:<36} {state:<9} {f'{steps}/{r.stop_step}':>17} {wall:>9}")
+        lines.append(f"{r.name:<{w}} {state:<9} {f'{steps}/{r.stop_step}':>17} {wall:>9}")
     return "\n".join(lines)
 
 

@@ -79,7 +79,7 @@ variants:
   # through the critic's inputs), but neither warm-up finds the route: 0 against 0 at 1M on both seeds.
   # Seeds 0, 1 and 4 (--seeds 0 / --seeds 1 4): 772 against 0 on seed 0, 0 against 0 on seeds 1 and 4.
   - {name: skill_critic_refobs, task: diagonal_maze, algo: skill_critic,
-     set: {warmup_checkpoint: true, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
+     set: &refobs_src {warmup_checkpoint: true, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
   - {name: spirl_refobs, task: diagonal_maze, algo: spirl, fork_from: skill_critic_refobs,
      set: {hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
   # ... with the paper's 1M + 1M schedule: the warm-up of skill_critic_refobs (500k) extended to 1M (a fork that
@@ -92,10 +92,10 @@ variants:
   # On the 85k Stage 1 build (--budget xlong_data85k --stage1-skills benchmarks/results/stage1-data85k-f16cb97d/skills.pt
   # --stage1-demos <its 85k demos.h5>): all five seeds hold, 904 / 918 / 1,033 / 916 / 894 against 0 on each.
   - {name: skill_critic_refobs_w1m, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs,
-     set: {warmup_checkpoint: true, hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior,
+     set: &refobs_w1m_src {warmup_checkpoint: true, hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior,
            hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
   - {name: spirl_refobs_w1m, task: diagonal_maze, algo: spirl, fork_from: skill_critic_refobs_w1m,
-     set: {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
+     set: &refobs_w1m {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
   # The paper's LL ablations of Fig. 7 as the paper runs them: forks of the 1M warm-up of skill_critic_refobs_w1m
   # (the reference's HL settings), then 1M joint steps with one LL setting changed (default: action prior,
   # log sigma_a -3, delta_a 80). On the 85k Stage 1 build, where that warm-up meets the goal 35-39 times and the
@@ -141,10 +141,20 @@ variants:
   # Result on seeds 3 and 4 (BENCHMARKS.md, "Results: ReSkill, SAC and BC+SAC at 1M + 1M"): ReSkill reaches the goal in
   # the joint phase (evaluations up to 371 and 313) and loses it, 0 of 20 fixed episodes at 2M on both; SAC and BC+SAC
   # never reach it in 2M steps.
-  - {name: reskill_refobs_w1m, task: diagonal_maze, algo: reskill, fork_from: skill_critic_refobs_w1m,
-     set: {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
-  - {name: sac_2m, task: diagonal_maze, algo: sac, set: {total_steps: 2000000}}
-  - {name: bc_sac_2m, task: diagonal_maze, algo: bc_sac, set: {total_steps: 2000000}}
+  - {name: reskill_refobs_w1m, task: diagonal_maze, algo: reskill, fork_from: skill_critic_refobs_w1m, set: *refobs_w1m}
+  - {name: sac_2m, task: diagonal_maze, algo: sac, set: &flat_2m {total_steps: 2000000}}
+  - {name: bc_sac_2m, task: diagonal_maze, algo: bc_sac, set: *flat_2m}
+  # All five at the same 1M + 1M schedule on Curvy Tunnel (the paper's Fig. 3, left), from the same shared Stage 1
+  # build: the variants above with the same names and the same settings (the YAML anchors), task curvy_tunnel.
+  # The tunnel's own warm-up: skill_critic_refobs to its 500k fork point, extended to 1M, then the three forks.
+  #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong_data85k --tasks curvy_tunnel --seeds 0 1 2 --root runs/h85k --variants skill_critic_refobs_w1m spirl_refobs_w1m reskill_refobs_w1m sac_2m bc_sac_2m --stage1-skills benchmarks/results/stage1-data85k-f16cb97d/skills.pt
+  - {name: skill_critic_refobs, task: curvy_tunnel, algo: skill_critic, set: *refobs_src}
+  - {name: skill_critic_refobs_w1m, task: curvy_tunnel, algo: skill_critic, fork_from: skill_critic_refobs,
+     set: *refobs_w1m_src}
+  - {name: spirl_refobs_w1m, task: curvy_tunnel, algo: spirl, fork_from: skill_critic_refobs_w1m, set: *refobs_w1m}
+  - {name: reskill_refobs_w1m, task: curvy_tunnel, algo: reskill, fork_from: skill_critic_refobs_w1m, set: *refobs_w1m}
+  - {name: sac_2m, task: curvy_tunnel, algo: sac, set: *flat_2m}
+  - {name: bc_sac_2m, task: curvy_tunnel, algo: bc_sac, set: *flat_2m}
   - {name: skill_critic_refcritic, task: diagonal_maze, algo: skill_critic,
      set: {warmup_checkpoint: true, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
   - {name: spirl_refcritic, task: diagonal_maze, algo: spirl, fork_from: skill_critic_refcritic,
