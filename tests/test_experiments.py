@@ -945,32 +945,37 @@ def test_fork_variants_start_at_their_sources_warmup_checkpoint(tiny):
 
 
 def test_the_shipped_paired_experiment_runs_curvy_tunnel_at_the_diagonal_maze_1m_1m_schedule(tmp_path):
-    """paired.yaml's Curvy Tunnel set is its Diagonal Maze 1M + 1M set with the task changed: the same
-    names, algorithms, forks and settings; planned for Curvy Tunnel alone, every fork continues the
-    tunnel's own warm-up (the 500k source, its extension to 1M) and nothing of the maze is planned."""
+    """paired.yaml's Curvy Tunnel set is its Diagonal Maze 1M + 1M set with the task changed: tunnel_<name>
+    has the maze variant's algorithm, settings and fork (tunnel_ too). The maze commands keep planning only
+    the maze; planned for the tunnel, every fork continues the tunnel's own warm-up (the 500k source, its
+    extension to 1M) and nothing of the maze is planned."""
     exp = experiments.load_experiment("paired")
     maze = {v.name: v for v in exp.variants if v.task == "diagonal_maze"}
     tunnel = [v for v in exp.variants if v.task == "curvy_tunnel"]
-    wanted = ["skill_critic_refobs_w1m", "spirl_refobs_w1m", "reskill_refobs_w1m", "sac_2m", "bc_sac_2m"]
-    assert {"skill_critic_refobs", *wanted} == {v.name for v in tunnel}
+    base = ["skill_critic_refobs_w1m", "spirl_refobs_w1m", "reskill_refobs_w1m", "sac_2m", "bc_sac_2m"]
+    wanted = [f"tunnel_{n}" for n in base]
+    assert {"tunnel_skill_critic_refobs", *wanted} == {v.name for v in tunnel}
     assert {"skill_critic", "spirl", "reskill", "sac", "bc_sac"} == {v.algo for v in tunnel}
     for v in tunnel:
-        twin = maze[v.name]
-        assert (v.algo, v.overrides, v.fork_from) == (twin.algo, twin.overrides, twin.fork_from), v.name
-    _, runs = experiments.plan_runs(exp, exp.budget("xlong_data85k"), tmp_path, seeds=[0],
-                                    tasks=["curvy_tunnel"], variants=wanted)
+        twin = maze[v.name.removeprefix("tunnel_")]
+        assert (v.algo, v.overrides) == (twin.algo, twin.overrides), v.name
+        assert v.fork_from == (f"tunnel_{twin.fork_from}" if twin.fork_from else ""), v.name
+    budget = exp.budget("xlong_data85k")
+    _, maze_runs = experiments.plan_runs(exp, budget, tmp_path, seeds=[0], variants=base)
+    assert {r.variant.task for r in maze_runs} == {"diagonal_maze"}
+    _, runs = experiments.plan_runs(exp, budget, tmp_path, seeds=[0], variants=wanted)
     by = {r.variant.name: r for r in runs}
-    assert set(by) == {"skill_critic_refobs", *wanted} and {r.variant.task for r in runs} == {"curvy_tunnel"}
+    assert set(by) == {"tunnel_skill_critic_refobs", *wanted} and {r.variant.task for r in runs} == {"curvy_tunnel"}
     assert all(r.dir.parent.name == "curvy_tunnel" for r in runs)
-    src, warm = by["skill_critic_refobs"], by["skill_critic_refobs_w1m"]
+    src, warm = by["tunnel_skill_critic_refobs"], by["tunnel_skill_critic_refobs_w1m"]
     assert src.to_fork_point and src.stop_step == 500_000 and src.source is None
     assert warm.source is src and warm.first_step == 500_000 and warm.warmup_steps == 1_000_000
-    for name in ("spirl_refobs_w1m", "reskill_refobs_w1m"):
+    for name in ("tunnel_spirl_refobs_w1m", "tunnel_reskill_refobs_w1m"):
         assert by[name].source is warm and by[name].first_step == 1_000_000 and by[name].stop_step == 2_000_000
         assert by[name].fork_point == warm.dir / experiments.WARMUP_CHECKPOINT_NAME
-    for name in ("sac_2m", "bc_sac_2m"):
+    for name in ("tunnel_sac_2m", "tunnel_bc_sac_2m"):
         assert by[name].source is None and by[name].steps_to_run() == 2_000_000
-    cmd = " ".join(by["reskill_refobs_w1m"].command())
+    cmd = " ".join(by["tunnel_reskill_refobs_w1m"].command())
     assert "params/tasks/curvy_tunnel.yaml" in cmd and "task=curvy_tunnel" in cmd and "algo=reskill" in cmd
     lines = experiments.status_table(runs).splitlines()  # names longer than 36 characters keep the columns
     assert max(len(r.name) for r in runs) > 36 and len({ln.index(" todo ") for ln in lines[1:]}) == 1

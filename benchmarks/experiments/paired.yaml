@@ -145,16 +145,19 @@ variants:
   - {name: sac_2m, task: diagonal_maze, algo: sac, set: &flat_2m {total_steps: 2000000}}
   - {name: bc_sac_2m, task: diagonal_maze, algo: bc_sac, set: *flat_2m}
   # All five at the same 1M + 1M schedule on Curvy Tunnel (the paper's Fig. 3, left), from the same shared Stage 1
-  # build: the variants above with the same names and the same settings (the YAML anchors), task curvy_tunnel.
-  # The tunnel's own warm-up: skill_critic_refobs to its 500k fork point, extended to 1M, then the three forks.
-  #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong_data85k --tasks curvy_tunnel --seeds 0 1 2 --root runs/h85k --variants skill_critic_refobs_w1m spirl_refobs_w1m reskill_refobs_w1m sac_2m bc_sac_2m --stage1-skills benchmarks/results/stage1-data85k-f16cb97d/skills.pt
-  - {name: skill_critic_refobs, task: curvy_tunnel, algo: skill_critic, set: *refobs_src}
-  - {name: skill_critic_refobs_w1m, task: curvy_tunnel, algo: skill_critic, fork_from: skill_critic_refobs,
+  # build: the five variants above (and the 500k source) with the same settings (the YAML anchors), task
+  # curvy_tunnel, named tunnel_<the maze variant> so that every command above keeps planning what it did. The
+  # tunnel's own warm-up: tunnel_skill_critic_refobs to its 500k fork point, extended to 1M, then the forks.
+  #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong_data85k --seeds 0 1 2 --root runs/h85k --variants tunnel_skill_critic_refobs_w1m tunnel_spirl_refobs_w1m tunnel_reskill_refobs_w1m tunnel_sac_2m tunnel_bc_sac_2m --stage1-skills benchmarks/results/stage1-data85k-f16cb97d/skills.pt
+  - {name: tunnel_skill_critic_refobs, task: curvy_tunnel, algo: skill_critic, set: *refobs_src}
+  - {name: tunnel_skill_critic_refobs_w1m, task: curvy_tunnel, algo: skill_critic, fork_from: tunnel_skill_critic_refobs,
      set: *refobs_w1m_src}
-  - {name: spirl_refobs_w1m, task: curvy_tunnel, algo: spirl, fork_from: skill_critic_refobs_w1m, set: *refobs_w1m}
-  - {name: reskill_refobs_w1m, task: curvy_tunnel, algo: reskill, fork_from: skill_critic_refobs_w1m, set: *refobs_w1m}
-  - {name: sac_2m, task: curvy_tunnel, algo: sac, set: *flat_2m}
-  - {name: bc_sac_2m, task: curvy_tunnel, algo: bc_sac, set: *flat_2m}
+  - {name: tunnel_spirl_refobs_w1m, task: curvy_tunnel, algo: spirl, fork_from: tunnel_skill_critic_refobs_w1m,
+     set: *refobs_w1m}
+  - {name: tunnel_reskill_refobs_w1m, task: curvy_tunnel, algo: reskill, fork_from: tunnel_skill_critic_refobs_w1m,
+     set: *refobs_w1m}
+  - {name: tunnel_sac_2m, task: curvy_tunnel, algo: sac, set: *flat_2m}
+  - {name: tunnel_bc_sac_2m, task: curvy_tunnel, algo: bc_sac, set: *flat_2m}
   - {name: skill_critic_refcritic, task: diagonal_maze, algo: skill_critic,
      set: {warmup_checkpoint: true, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
   - {name: spirl_refcritic, task: diagonal_maze, algo: spirl, fork_from: skill_critic_refcritic,
