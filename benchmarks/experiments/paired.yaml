@@ -138,9 +138,9 @@ variants:
   # warm-up as the two above (its warm-up is Skill-Critic's bit for bit: the HL alone, the LL at the decoder mean;
   # tests/test_stage2_runner.py), then trains its residual LL policy for 1M steps with the HL.
   #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong_data85k --seeds 4 --root runs/h85k --variants reskill_refobs_w1m sac_2m bc_sac_2m --stage1-skills benchmarks/results/stage1-data85k-f16cb97d/skills.pt
-  # Result on seeds 3 and 4 (BENCHMARKS.md, "Results: ReSkill, SAC and BC+SAC at 1M + 1M"): ReSkill reaches the goal in
-  # the joint phase (evaluations up to 371 and 313) and loses it, 0 of 20 fixed episodes at 2M on both; SAC and BC+SAC
-  # never reach it in 2M steps.
+  # Result on seeds 2, 3 and 4 (BENCHMARKS.md, "Results: ReSkill, SAC and BC+SAC at 1M + 1M"): ReSkill reaches the goal
+  # in the joint phase (evaluations up to 173, 371 and 313) and loses it, 0 of 20 fixed episodes at 2M on all three; SAC
+  # and BC+SAC never reach it in 2M steps.
   - {name: reskill_refobs_w1m, task: diagonal_maze, algo: reskill, fork_from: skill_critic_refobs_w1m, set: *refobs_w1m}
   - {name: sac_2m, task: diagonal_maze, algo: sac, set: &flat_2m {total_steps: 2000000}}
   - {name: bc_sac_2m, task: diagonal_maze, algo: bc_sac, set: *flat_2m}
