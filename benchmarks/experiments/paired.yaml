@@ -144,7 +144,7 @@ variants:
   - {name: reskill_refobs_w1m, task: diagonal_maze, algo: reskill, fork_from: skill_critic_refobs_w1m, set: *refobs_w1m}
   - {name: sac_2m, task: diagonal_maze, algo: sac, set: &flat_2m {total_steps: 2000000}}
   - {name: bc_sac_2m, task: diagonal_maze, algo: bc_sac, set: *flat_2m}
-  # All five at the same 1M + 1M schedule on Curvy Tunnel (the paper's Fig. 3, left), from the same shared Stage 1
+  # All five at the same 1M + 1M schedule on Curvy Tunnel (the paper's maze results, Fig. 3, show both tasks), from the same shared Stage 1
   # build: the five variants above (and the 500k source) with the same settings (the YAML anchors), task
   # curvy_tunnel, named tunnel_<the maze variant> so that every command above keeps planning what it did. The
   # tunnel's own warm-up: tunnel_skill_critic_refobs to its 500k fork point, extended to 1M, then the forks.
