@@ -157,7 +157,7 @@ class Lockstep(_Schedule):
             raise ValueError(f"action_timeout must be > 0, got {action_timeout}")
         self.action_timeout = float(action_timeout)
         self._action: np.ndarray | None = None
-        self._published_at = math.inf  # time the state now awaiting an action was published
+        self._wait_since = math.inf  # when the wait for the awaited action began (inf: none yet, or held by the gate)
 
     def offer_action(self, tick: int, episode: int, action: np.ndarray) -> str:
         """Accept the action of the awaited tick; classify any other one (the caller counts drops)."""
@@ -176,10 +176,12 @@ class Lockstep(_Schedule):
         return cur is not None and not cur.done and self._action is None and not self._reset_pending
 
     def timed_out(self, now: float) -> bool:
-        return self.waiting_for_action() and now - self._published_at >= self.action_timeout
+        return self.waiting_for_action() and now - self._wait_since >= self.action_timeout
 
     def advance(self, now: float, may_start: bool = True) -> list[TickRecord]:
         out: list[TickRecord] = []
+        if self.gate_open() and self._wait_since == math.inf and self.runner.current is not None:
+            self._wait_since = now  # the gate opened: the held step's action wait starts now
         while self.gate_open():
             if self.runner.current is None and not may_start:
                 break
@@ -189,15 +191,17 @@ class Lockstep(_Schedule):
                     action, self._action = self._action, None
                     action_tick = self.runner.current.tick  # the awaited state's own action
                     self.counts["actions_applied"] += 1
-                elif now - self._published_at >= self.action_timeout:
+                elif now - self._wait_since >= self.action_timeout:
                     action, action_tick = self.runner.safe_action, -1
                     self.counts["action_timeouts"] += 1
                 else:
                     break
                 rec = self.runner.step(action, action_tick)
             self._action = None
-            self._published_at = now
+            self._wait_since = now
             out.append(rec)
+        if not self.gate_open():  # no timeout while the gate holds the step (its wait starts when it opens)
+            self._wait_since = math.inf
         return out
 
 

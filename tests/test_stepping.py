@@ -83,6 +83,25 @@ def test_lockstep_external_reset_and_gate():
     assert ls.permit == 2 and ls.counts["action_timeouts"] == 0
 
 
+def test_the_action_wait_of_a_held_step_starts_when_the_gate_opens():
+    """The time the gate held a step does not count toward its action timeout (docs/TOPICS.md, clock gate).
+    E.g. a trainer died at a sync point, so the policy waits for weights; its successor's first permit may
+    reach the simulation before its weights reach the policy, which then still has the full timeout."""
+    ls = lockstep(timeout=0.2, gate=True)
+    ls.grant(0)
+    (s0,) = ls.advance(10.0)  # tick 0 published, its action not in; tick 1 not permitted
+    assert ls.advance(15.0) == [] and not ls.timed_out(15.0)  # held for 5 s: no timeout
+    ls.grant(1)
+    assert ls.advance(15.0) == []  # the gate opened at 15.0: the wait for tick 0's action starts now
+    assert ls.advance(15.1) == [] and not ls.timed_out(15.1)
+    (s1,) = ls.advance(15.25)  # a full timeout after the opening: the safe action
+    assert s1.action_tick == -1 and ls.counts["action_timeouts"] == 1
+    ls.grant(2)
+    assert ls.offer_action(1, 0, A) == APPLIED
+    (s2,) = ls.advance(15.25)  # an action in time is applied as before
+    assert s2.action_tick == 1 and ls.counts["actions_applied"] == 1
+
+
 def test_gate_announces_each_tick_it_holds_back_once():
     """newly_held() is what sim_bridge latches on step_request: where a late permit giver must permit from."""
     ls = lockstep(gate=True)
