@@ -528,6 +528,9 @@ def test_trainer_joins_by_tick_drops_unmatched_pieces_and_counts_bad_input(maze,
         p.spin_until(lambda: weights, 60, "the initial LL weights", child)
         assert (weights[0].version, weights[0].valid_until) == (0, 50)
         assert p.permits == []  # no permit before the simulation's env_spec matched the task
+        # nothing comes: after IDLE_LOG_S (10 s) the node says what it has and what it waits for
+        child.wait_for_output("s: env_spec not received, step_request none latched, permit -1, env step 0", 60)
+        assert "] [trainer]: no state for 1" in child.log
         p.send_spec(spec)
         p.spin_until(lambda: p.permits and p.permits[-1] >= 0, 60, "the first step permit", child)
         obs = [env.reset(seed=episode_seed(0, 0))[0]]

@@ -87,6 +87,7 @@ from skill_critic_ros.nodes.tick_join import OK, NewEpisode, Start, Step, TickJo
 NODE_NAME = "trainer"
 NODE_FORMAT = "skill_critic_ros.trainer_node/1"
 PERMIT_WINDOW = qos.LOCKSTEP_DEPTH // 2  # ticks granted beyond the last processed one
+IDLE_LOG_S = 10.0  # no state this long after the last state or permit: say what the node has (at this period)
 
 
 def crossed(prev: int, now: int, interval: int) -> bool:
@@ -133,6 +134,7 @@ class Trainer(ParamNode):
         self._done = False
         self._permit = -1
         self._sim_next: int | None = None  # the tick sim_bridge's gate holds back (step_request)
+        self._idle_since = time.monotonic()  # the last state or new permit (a state is due since then)
         self._stats: EpisodeStats | None = None
         self.last_metrics: dict[str, float] = {}
         self.last_eval: dict[str, float] = {}
@@ -242,6 +244,7 @@ class Trainer(ParamNode):
         self._process()
 
     def _on_state(self, s: state_msg.State) -> None:
+        self._idle_since = time.monotonic()
         self._offer(topics.STATE, self.joiner.add_state(s), f"state of tick {s.tick} (episode {s.episode})")
 
     def _on_action(self, a: action_msg.Action) -> None:
@@ -259,6 +262,13 @@ class Trainer(ParamNode):
         if waiting is not None and not self._done and time.monotonic() - waiting[1] >= self.cfg.join_timeout / 2:
             self._log_every("wait", 5.0, f"waiting for a missing piece of tick {waiting[0]} (dropped after "
                             f"join_timeout = {self.cfg.join_timeout} s; permit {self._permit})")
+        idle = time.monotonic() - self._idle_since
+        if idle >= IDLE_LOG_S and not self._done:  # nothing comes: say what this node has and waits for
+            spec = "matches the task" if self._spec_ok else (
+                "differs from the task" if self.counts["env_spec_mismatch"] else "not received")
+            held = "none latched" if self._sim_next is None else f"tick {self._sim_next} held"
+            self._log_every("idle", IDLE_LOG_S, f"no state for {idle:.0f} s: env_spec {spec}, step_request {held}, "
+                            f"permit {self._permit}, env step {self.env_steps}")
 
     # ---------------------------------------------------------------------------- the loop ---
     def _process(self) -> None:
@@ -405,6 +415,7 @@ class Trainer(ParamNode):
         if permit > self._permit:
             self._permit = permit
             self._permit_pub.publish(permit_msg.encode(permit))
+            self._idle_since = time.monotonic()  # (its own work before it, e.g. an evaluation, is no idling)
 
     def _evaluate(self) -> None:
         if self.cfg.eval_episodes == 0:
