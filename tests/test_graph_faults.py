@@ -34,7 +34,7 @@ from msgs_py import weights as weights_msg
 from sim_bridge import make_env
 from skill_critic_ros import bringup, config
 from skill_critic_ros.core.io import safe_torch_load
-from skill_critic_ros.procman import STACK_DUMP_SIGNAL, ProcessGroup
+from skill_critic_ros.procman import ProcessGroup
 
 TASK = "diagonal_maze"
 TINY = ("learning_starts:=50", "hl_warmup_steps:=150", "batch_size_hl:=16", "batch_size_ll:=16",
@@ -106,16 +106,8 @@ class Graph:
 
         try:
             peer.spin_until(done, timeout, "the trainer to finish")
-        except AssertionError as e:  # a stalled graph: the trainer's Python stack and every node's last lines
-            if t.poll() is None:
-                mark = self.group.line_count("trainer")
-                t.send_signal(STACK_DUMP_SIGNAL)
-                self.group.wait_for_line("trainer", lambda ln: "most recent call first" in ln, 5.0, after=mark)
-                settle = time.monotonic() + 2.0  # the rest of the dump: until its lines stop coming (0.2 s)
-                while time.monotonic() < settle:
-                    n = self.group.line_count("trainer")
-                    if self.group.wait_for_line("trainer", lambda ln: True, 0.2, after=n) is None:
-                        break
+        except AssertionError as e:  # a stalled graph: the trainer's shutdown counters (or, hung, its stacks)
+            self.group.stop("trainer", timeout=5.0)  # and every node's last metrics and lines
             last = {p: next((m for m in reversed(peer.metrics) if any(k.startswith(p) for k in m)), None)
                     for p in ("sim/", "train/", "skill_selector/", "ll_policy/")}
             raise AssertionError(f"{e}\nlast metrics: {last}\n" + "\n".join(
