@@ -945,14 +945,16 @@ def test_fork_variants_start_at_their_sources_warmup_checkpoint(tiny):
 
 
 def test_the_shipped_paired_experiment_runs_curvy_tunnel_at_the_diagonal_maze_1m_1m_schedule(tmp_path):
-    """paired.yaml's Curvy Tunnel set is its Diagonal Maze 1M + 1M set with the task changed: tunnel_<name>
+    """paired.yaml's Curvy Tunnel set (the five, and the Q^a-target ablation that the paper's Fig. 6 runs there)
+    is its Diagonal Maze 1M + 1M set with the task changed: tunnel_<name>
     has the maze variant's algorithm, settings and fork (tunnel_ too). The maze commands keep planning only
     the maze; planned for the tunnel, every fork continues the tunnel's own warm-up (the 500k source, its
     extension to 1M) and nothing of the maze is planned."""
     exp = experiments.load_experiment("paired")
     maze = {v.name: v for v in exp.variants if v.task == "diagonal_maze"}
     tunnel = [v for v in exp.variants if v.task == "curvy_tunnel"]
-    base = ["skill_critic_refobs_w1m", "spirl_refobs_w1m", "reskill_refobs_w1m", "sac_2m", "bc_sac_2m"]
+    base = ["skill_critic_refobs_w1m", "spirl_refobs_w1m", "reskill_refobs_w1m", "sac_2m", "bc_sac_2m",
+            "skill_critic_refobs_w1m_qa_indep"]  # the five, and Fig. 6's Q^a-target ablation (the paper's is on the tunnel)
     wanted = [f"tunnel_{n}" for n in base]
     assert {"tunnel_skill_critic_refobs", *wanted} == {v.name for v in tunnel}
     assert {"skill_critic", "spirl", "reskill", "sac", "bc_sac"} == {v.algo for v in tunnel}
@@ -970,13 +972,14 @@ def test_the_shipped_paired_experiment_runs_curvy_tunnel_at_the_diagonal_maze_1m
     src, warm = by["tunnel_skill_critic_refobs"], by["tunnel_skill_critic_refobs_w1m"]
     assert src.to_fork_point and src.stop_step == 500_000 and src.source is None
     assert warm.source is src and warm.first_step == 500_000 and warm.warmup_steps == 1_000_000
-    for name in ("tunnel_spirl_refobs_w1m", "tunnel_reskill_refobs_w1m"):
+    for name in ("tunnel_spirl_refobs_w1m", "tunnel_reskill_refobs_w1m", "tunnel_skill_critic_refobs_w1m_qa_indep"):
         assert by[name].source is warm and by[name].first_step == 1_000_000 and by[name].stop_step == 2_000_000
         assert by[name].fork_point == warm.dir / experiments.WARMUP_CHECKPOINT_NAME
     for name in ("tunnel_sac_2m", "tunnel_bc_sac_2m"):
         assert by[name].source is None and by[name].steps_to_run() == 2_000_000
     cmd = " ".join(by["tunnel_reskill_refobs_w1m"].command())
     assert "params/tasks/curvy_tunnel.yaml" in cmd and "task=curvy_tunnel" in cmd and "algo=reskill" in cmd
+    assert "qa_target=independent" in " ".join(by["tunnel_skill_critic_refobs_w1m_qa_indep"].command())
     lines = experiments.status_table(runs).splitlines()  # names longer than 36 characters keep the columns
     assert max(len(r.name) for r in runs) > 36 and len({ln.index(" todo ") for ln in lines[1:]}) == 1
     assert lines[0].index("state") == lines[1].index("todo")

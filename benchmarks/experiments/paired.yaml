@@ -120,7 +120,7 @@ variants:
   # ... and the Q^a-target ablation of Fig. 6 the same way (the paper runs it on Curvy Tunnel: ablations.yaml):
   # eq. Qatau (bootstrap from Q^a) at every step instead of eq. Qat (from Q^z) upon arrival at a new skill.
   - {name: skill_critic_refobs_w1m_qa_indep, task: diagonal_maze, algo: skill_critic, fork_from: skill_critic_refobs_w1m,
-     set: {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y",
+     set: &refobs_w1m_qa_indep {hl_warmup_steps: 1000000, total_steps: 2000000, hl_policy_obs: prior, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y",
            qa_target: independent}}
   # Control (fork.yaml's sc_fork_ll_frozen at this scale): the same fork, but the LL policy is never trained in the
   # 1M joint steps (ll_policy_delay_steps = the joint phase: Q^a learns, pi_a stays the decoder and acts with its
@@ -158,6 +158,11 @@ variants:
      set: *refobs_w1m}
   - {name: tunnel_sac_2m, task: curvy_tunnel, algo: sac, set: *flat_2m}
   - {name: tunnel_bc_sac_2m, task: curvy_tunnel, algo: bc_sac, set: *flat_2m}
+  # The paper's Fig. 6, the Q^a-target ablation, is on Curvy Tunnel after a 1M warm-up (3 seeds): the maze's
+  # skill_critic_refobs_w1m_qa_indep the same way, a fork of the tunnel's 1M warm-up (compare tunnel_skill_critic_refobs_w1m).
+  #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong_data85k --seeds 0 1 2 --root runs/h85k --variants tunnel_skill_critic_refobs_w1m_qa_indep --stage1-skills benchmarks/results/stage1-data85k-f16cb97d/skills.pt
+  - {name: tunnel_skill_critic_refobs_w1m_qa_indep, task: curvy_tunnel, algo: skill_critic,
+     fork_from: tunnel_skill_critic_refobs_w1m, set: *refobs_w1m_qa_indep}
   - {name: skill_critic_refcritic, task: diagonal_maze, algo: skill_critic,
      set: {warmup_checkpoint: true, hl_critic_obs: "pos_x,pos_y,vel_x,vel_y"}}
   - {name: spirl_refcritic, task: diagonal_maze, algo: spirl, fork_from: skill_critic_refcritic,
