@@ -151,7 +151,8 @@ variants:
   #   .venv/bin/python benchmarks/experiments.py run paired --budget xlong_data85k --seeds 0 1 2 --root runs/h85k --variants tunnel_skill_critic_refobs_w1m tunnel_spirl_refobs_w1m tunnel_reskill_refobs_w1m tunnel_sac_2m tunnel_bc_sac_2m --stage1-skills benchmarks/results/stage1-data85k-f16cb97d/skills.pt
   # Result on seeds 0 and 1 (BENCHMARKS.md, "Results: Curvy Tunnel at 1M + 1M"): Skill-Critic and SPiRL both reach the
   # goal in 20 of 20 fixed episodes, Skill-Critic at step 848 and 885, SPiRL at 1,401 and 1,469 (1,410 and 1,467 at the
-  # 1M fork point); returns 1,153 and 1,116 against 600 and 482.
+  # 1M fork point); returns 1,153 and 1,116 against 600 and 482. Skill-Critic seed 2: step 972 (1,466 at the fork).
+  # ReSkill seed 0: 20 of 20 at the goal, at step 1,343, on SPiRL's route (it does not lose the goal as on the maze).
   - {name: tunnel_skill_critic_refobs, task: curvy_tunnel, algo: skill_critic, set: *refobs_src}
   - {name: tunnel_skill_critic_refobs_w1m, task: curvy_tunnel, algo: skill_critic, fork_from: tunnel_skill_critic_refobs,
      set: *refobs_w1m_src}
